@@ -1,0 +1,37 @@
+"""Configuration of the radio channel and of what the robots send."""
+from typing import Literal
+
+from pydantic import Field
+
+from testbed.settings_base import Section
+
+
+class ChannelConfig(Section):
+    bmax_bits: int = Field(700_000, ge=1, description="aggregate bits per step, all robots")
+    loss: float = Field(0.0, ge=0, le=1, description="Bernoulli packet loss probability")
+    loss_model: Literal["bernoulli", "gilbert-elliott", "range"] = "bernoulli"
+    ge_p: float = Field(0.01, ge=0, le=1, description="Gilbert-Elliott good->bad")
+    ge_r: float = Field(0.5, ge=0, le=1, description="Gilbert-Elliott bad->good")
+    ge_loss_good: float = Field(0.0, ge=0, le=1)
+    ge_loss_bad: float = Field(1.0, ge=0, le=1)
+    latency_s: float = Field(0.0, ge=0)
+    bitrate_bps: float = Field(0.0, ge=0, description="per-bit latency; 0 = none")
+    bit_error_rate: float = Field(0.0, ge=0, le=1)
+    range_n: float = Field(3.0, gt=0, description="log-distance path-loss exponent")
+    range_pl0_db: float = Field(40.0)
+    range_tx_dbm: float = Field(0.0)
+    range_noise_dbm: float = Field(-90.0)
+
+
+class CommsConfig(Section):
+    heartbeat_s: float = Field(5.0, gt=0)
+    delta_p_m: float = Field(0.3, gt=0, description="E2: object moved more than this")
+    delta_theta_rad: float = Field(0.3, gt=0)
+    delta_e: float = Field(0.05, gt=0, lt=1, description="E4: changed fraction of the edge mask")
+    raw_payload: Literal["rgbd", "cloud"] = "rgbd"
+    raw_width: int = Field(96, ge=8)
+    raw_height: int = Field(72, ge=8)
+    raw_period_steps: int = Field(1, ge=1)
+    compress: bool = True
+    hmac_key: str = ""
+    hmac_bytes: int = Field(8, ge=4, le=32)

@@ -1,0 +1,276 @@
+"""The whole configuration tree: world, robot, sensors, noise, estimation, perception,
+channel, comms, scene, coordination, faults and run. YAML in, validated models out, one clear
+error line (ConfigError) for anything a user can get wrong."""
+from __future__ import annotations
+
+import copy
+from pathlib import Path
+from typing import Any, Literal
+
+import yaml
+from pydantic import Field, ValidationError, model_validator
+
+from testbed.comms.settings import ChannelConfig, CommsConfig
+from testbed.coordination.settings import CoordinationConfig, FaultsConfig
+from testbed.estimation.settings import EstimationConfig
+from testbed.perception.settings import PerceptionConfig
+from testbed.scene.settings import SceneConfig
+from testbed.sensors.settings import NoiseConfig, SensorsConfig
+from testbed.settings_base import Section
+
+MODES = ("semantic", "raw", "oracle", "none")
+
+
+class ConfigError(ValueError):
+    """A user-facing configuration problem; its message is one line."""
+
+
+class Box(Section):
+    """An axis-aligned box obstacle: centre (x, y), size (sx, sy), height."""
+    x: float
+    y: float
+    sx: float = Field(gt=0)
+    sy: float = Field(gt=0)
+    height: float = Field(1.0, gt=0)
+    kind: Literal["shelf", "pillar", "pallet", "wall", "box"] = "box"
+
+
+class Model(Section):
+    """A user's URDF/SDF model placed as a static obstacle (path, or a pybullet_data name)."""
+    path: str
+    x: float
+    y: float
+    yaw: float = 0.0
+    z: float = 0.0
+    scale: float = Field(1.0, gt=0)
+    footprint: tuple[float, float] = Field((1.0, 1.0), description="planning footprint sx, sy [m]")
+
+
+class ShelfRows(Section):
+    """Procedural rows of shelves with aisles between them and cross-aisle gaps."""
+    rows: int = Field(4, ge=0)
+    x0: float = 6.0
+    x1: float = 27.0
+    y0: float = 4.0
+    spacing: float = Field(3.6, gt=0, description="row pitch along y [m]")
+    depth: float = Field(0.9, gt=0)
+    height: float = Field(2.0, gt=0)
+    segment: float = Field(6.0, gt=0, description="shelf length between cross-aisle gaps")
+    gap: float = Field(2.0, ge=0)
+    jitter: float = Field(0.3, ge=0, description="seeded jitter of each segment [m]")
+
+
+class TargetSpec(Section):
+    count: int = Field(10, ge=0)
+    labels: list[str] = ["red", "green", "blue"]
+    region: tuple[float, float, float, float] = Field(
+        (0.0, 0.0, 0.0, 0.0), description="xmin, ymin, xmax, ymax; zeros: whole boundary")
+    size: float = Field(0.25, gt=0)
+    clearance: float = Field(0.5, ge=0, description="min distance to obstacles and each other")
+    fixed: list[tuple[float, float]] = Field([], description="explicit positions instead of random")
+
+
+class Pose2D(Section):
+    x: float
+    y: float
+    yaw: float = 0.0
+
+
+class RatesConfig(Section):
+    physics_hz: float = Field(240.0, ge=10)
+    control_hz: float = Field(10.0, gt=0)
+    step_s: float = Field(1.0, gt=0, description="decision and communication step")
+
+    @model_validator(mode="after")
+    def _consistent(self):
+        if self.control_hz > self.physics_hz:
+            raise ValueError("control_hz must not exceed physics_hz")
+        if self.control_hz * self.step_s < 1 - 1e-9:
+            raise ValueError("step_s must hold at least one control tick")
+        return self
+
+
+class WorldConfig(Section):
+    name: str = "world"
+    size: tuple[float, float] = Field((30.0, 20.0), description="boundary x, y [m], origin at a corner")
+    wall_height: float = Field(2.5, gt=0)
+    depot: tuple[float, float, float, float] = Field((0.5, 0.5, 3.5, 3.5), description="xmin, ymin, xmax, ymax")
+    shelves: ShelfRows = ShelfRows()
+    boxes: list[Box] = []
+    pillars: int = Field(6, ge=0, description="random pillars placed by seed")
+    pallets: int = Field(6, ge=0, description="random pallets placed by seed")
+    models: list[Model] = []
+    targets: TargetSpec = TargetSpec()
+    starts: list[Pose2D] = Field([], description="robot start poses; empty: a row next to the depot")
+
+    @model_validator(mode="after")
+    def _inside(self):
+        w, h = self.size
+        if w <= 0 or h <= 0:
+            raise ValueError("size must be positive")
+        x0, y0, x1, y1 = self.depot
+        if not (0 <= x0 < x1 <= w and 0 <= y0 < y1 <= h):
+            raise ValueError("depot must lie inside the boundary")
+        for x, y in self.targets.fixed:
+            if not (0 < x < w and 0 < y < h):
+                raise ValueError(f"target at ({x}, {y}) lies outside the boundary")
+        for s in self.starts:
+            if not (0 < s.x < w and 0 < s.y < h):
+                raise ValueError(f"start pose ({s.x}, {s.y}) lies outside the boundary")
+        return self
+
+
+class RobotSpec(Section):
+    """A differential-drive (or skid-steer) robot: URDF plus what the controller must know."""
+    urdf: str = "diffbot.urdf"
+    left_wheels: list[str] = ["left_wheel_joint"]
+    right_wheels: list[str] = ["right_wheel_joint"]
+    wheel_radius: float = Field(0.08, gt=0)
+    track: float = Field(0.42, gt=0, description="distance between left and right wheels [m]")
+    max_speed: float = Field(1.0, gt=0, description="m/s")
+    max_omega: float = Field(2.0, gt=0, description="rad/s")
+    max_accel: float = Field(2.0, gt=0, description="m/s^2")
+    wheel_force: float = Field(40.0, gt=0, description="max motor force/torque")
+    radius: float = Field(0.3, gt=0, description="footprint radius for planning [m]")
+    camera_link: str = "camera_link"
+    camera_height: float = Field(0.4, gt=0, description="used when the URDF has no camera link")
+    payload_z: float = Field(0.45, description="height of the payload point above the base")
+    reach_m: float = Field(0.7, gt=0, description="pickup distance")
+    base_z: float = Field(0.0, description="spawn height of the base origin")
+    scale: float = Field(1.0, gt=0)
+
+
+class RunConfig(Section):
+    mode: Literal["semantic", "raw", "oracle", "none"] = "semantic"
+    robots: int = Field(4, ge=1, le=12)
+    seed: int = Field(0, ge=0)
+    max_steps: int = Field(1500, ge=1)
+    threads: int = Field(1, ge=1, description="threads for torch and KISS-ICP in one episode")
+    profile: bool = False
+
+
+class Config(Section):
+    world: WorldConfig = WorldConfig()
+    rates: RatesConfig = RatesConfig()
+    robot: RobotSpec = RobotSpec()
+    sensors: SensorsConfig = SensorsConfig()
+    noise: NoiseConfig = NoiseConfig()
+    estimation: EstimationConfig = EstimationConfig()
+    perception: PerceptionConfig = PerceptionConfig()
+    channel: ChannelConfig = ChannelConfig()
+    comms: CommsConfig = CommsConfig()
+    scene: SceneConfig = SceneConfig()
+    coordination: CoordinationConfig = CoordinationConfig()
+    faults: FaultsConfig = FaultsConfig()
+    run: RunConfig = RunConfig()
+
+    @model_validator(mode="after")
+    def _starts(self):
+        if self.world.starts and len(self.world.starts) < self.run.robots:
+            raise ValueError(f"{self.run.robots} robots but only {len(self.world.starts)} start poses")
+        return self
+
+
+# ---------------------------------------------------------------- loading and overrides
+
+def _one_line(err: ValidationError) -> str:
+    e = err.errors()[0]
+    where = ".".join(str(p) for p in e["loc"]) or "config"
+    msg = e["msg"].removeprefix("Value error, ")
+    more = f" (and {len(err.errors()) - 1} more)" if len(err.errors()) > 1 else ""
+    return f"{where}: {msg}{more}"
+
+
+def read_yaml(path: Path) -> dict:
+    try:
+        data = yaml.safe_load(Path(path).read_text())
+    except FileNotFoundError:
+        raise ConfigError(f"no such file: {path}") from None
+    except yaml.YAMLError as e:
+        mark = getattr(e, "problem_mark", None)
+        where = f" line {mark.line + 1}" if mark else ""
+        raise ConfigError(f"{path}:{where} YAML syntax error: {getattr(e, 'problem', e)}") from None
+    if data is None:
+        return {}
+    if not isinstance(data, dict):
+        raise ConfigError(f"{path}: expected a mapping at the top level")
+    return data
+
+
+def merge(base: dict, over: dict) -> dict:
+    """Deep merge: mappings merge key by key, everything else replaces."""
+    out = copy.deepcopy(base)
+    for k, v in over.items():
+        if isinstance(v, dict) and isinstance(out.get(k), dict):
+            out[k] = merge(out[k], v)
+        else:
+            out[k] = copy.deepcopy(v)
+    return out
+
+
+def _known_path(keys: list[str]) -> None:
+    """Raise ConfigError unless keys name a field of the Config tree."""
+    model: Any = Config
+    for i, k in enumerate(keys):
+        fields = getattr(model, "model_fields", None)
+        if fields is None or k not in fields:
+            raise ConfigError(f"unknown config key: {'.'.join(keys[:i + 1])}")
+        ann = fields[k].annotation
+        model = ann if isinstance(ann, type) and issubclass(ann, Section) else None
+
+
+def parse_override(item: str) -> tuple[list[str], Any]:
+    if "=" not in item:
+        raise ConfigError(f"--set expects key=value, got: {item}")
+    key, raw = item.split("=", 1)
+    keys = key.strip().split(".")
+    if keys[0] not in Config.model_fields and keys[0] in RunConfig.model_fields:
+        keys = ["run"] + keys  # shorthand: --set robots=6
+    _known_path(keys)
+    try:
+        value = yaml.safe_load(raw) if raw.strip() else ""
+    except yaml.YAMLError:
+        value = raw
+    return keys, value
+
+
+def apply_overrides(data: dict, overrides: dict[str, Any] | list[str]) -> dict:
+    """Set dotted keys ('noise.scale', or 'robots' for run.robots) in a raw config dict."""
+    items = overrides.items() if isinstance(overrides, dict) else [parse_override(s) for s in overrides]
+    out = copy.deepcopy(data)
+    for keys, value in items:
+        if isinstance(keys, str):
+            keys, _ = parse_override(f"{keys}=0")
+        node = out
+        for k in keys[:-1]:
+            node = node.setdefault(k, {})
+            if not isinstance(node, dict):
+                raise ConfigError(f"cannot set {'.'.join(keys)}: {k} is not a section")
+        node[keys[-1]] = value
+    return out
+
+
+def validate(data: dict) -> Config:
+    try:
+        return Config.model_validate(data)
+    except ValidationError as e:
+        raise ConfigError(_one_line(e)) from None
+
+
+def dump(cfg: Config) -> str:
+    return yaml.safe_dump(cfg.model_dump(mode="json"), sort_keys=False)
+
+
+def load(world: str, config_files: list[str] = (), overrides: list[str] | dict = (),
+         **run: Any) -> Config:
+    """World name or path, then partial YAML layers, then --set overrides, then run keys."""
+    from testbed.worlds_index import world_path
+
+    data = read_yaml(world_path(world))
+    for f in config_files:
+        data = merge(data, read_yaml(Path(f)))
+    data = apply_overrides(data, overrides)
+    for k, v in run.items():
+        if v is not None:
+            data.setdefault("run", {})[k] = v
+    return validate(data)

@@ -1,0 +1,18 @@
+"""Configuration of edges, anchors and object detection."""
+from typing import Literal
+
+from pydantic import Field
+
+from testbed.settings_base import Section
+
+
+class PerceptionConfig(Section):
+    mode: Literal["realistic", "ideal"] = "realistic"
+    edge_model: Literal["tiny", "tiny-l", "small", "small-l", "full", "full-l", "canny"] = "tiny"
+    edge_threshold: float = Field(0.5, gt=0, lt=1)
+    edge_grid: int = Field(256, ge=8, description="edge mask is edge_grid x edge_grid bits")
+    edge_cell_m: float = Field(0.05, gt=0, description="bird's-eye cell size of the edge mask")
+    anchor_budget: int = Field(1200, ge=1)
+    anchor_voxel_m: float = Field(0.1, gt=0)
+    anchor_bits: int = Field(48, ge=24, le=96)
+    detect_range_m: float = Field(6.0, gt=0)

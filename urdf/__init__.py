@@ -1,0 +1,1 @@
+"""Robot and object URDFs (package data)."""

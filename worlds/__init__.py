@@ -1,0 +1,1 @@
+"""Shipped world YAMLs (package data)."""
