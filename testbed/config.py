@@ -134,7 +134,7 @@ class RobotSpec(Section):
     radius: float = Field(0.3, gt=0, description="footprint radius for planning [m]")
     camera_link: str = "camera_link"
     camera_height: float = Field(0.4, gt=0, description="used when the URDF has no camera link")
-    payload_z: float = Field(0.45, description="height of the payload point above the base")
+    payload_z: float = Field(0.2, description="height of the payload point above the base origin")
     reach_m: float = Field(0.7, gt=0, description="pickup distance")
     base_z: float = Field(0.0, description="spawn height of the base origin")
     scale: float = Field(1.0, gt=0)

@@ -1,0 +1,305 @@
+"""One robot's loop: perceive into its own map and object table, decide (claim, explore,
+fetch, carry), follow its path. It acts on the pose it believes; the episode does the physics
+and tells it when a pickup or a delivery really happened."""
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from testbed.config import Config
+from testbed.coordination import allocation, explore, planner
+from testbed.coordination.controller import pure_pursuit, wrap
+from testbed.coordination.grid import OccupancyGrid
+from testbed.perception.detection import Detection
+from testbed.perception.mapping import ColumnRays
+from testbed.scene.objects import ObjectTable
+from testbed.types import Status
+
+STUCK_WINDOW_S = 8.0
+STUCK_DIST_M = 0.3
+BACKOFF_S = 1.5
+MISS_LIMIT = 3
+UNREACHABLE_LIMIT = 5
+SKIP_S = 30.0
+
+
+@dataclass
+class Teammate:
+    xy: tuple[float, float]
+    stamp: float
+    busy: bool = False
+    goal: tuple[float, float] | None = None
+
+
+@dataclass
+class Knowledge:
+    """What a robot knows; in oracle mode one Knowledge is shared by the whole team."""
+    grid: OccupancyGrid
+    objects: ObjectTable
+    teammates: dict[int, Teammate] = field(default_factory=dict)
+
+
+class Agent:
+    def __init__(self, rid: int, cfg: Config, knowledge: Knowledge, rays: ColumnRays, depot):
+        self.id = rid
+        self.cfg = cfg
+        self.co = cfg.coordination
+        self.know = knowledge
+        self.rays = rays
+        self.depot = depot
+        self.alive = True
+        self.state = "explore"          # explore | fetch | carry | idle
+        self.target: int | None = None  # entity id being fetched or carried
+        self.goal: tuple[float, float] | None = None
+        self.path: np.ndarray | None = None
+        self.last_plan_t = -np.inf
+        self.blacklist: list[tuple[float, float, float]] = []
+        self.pose = (0.0, 0.0, 0.0)
+        self.history: deque = deque(maxlen=int(STUCK_WINDOW_S * cfg.rates.control_hz) + 2)  # (t, x, y)
+        self.backoff_until = -1.0
+        self.front_clear = np.inf
+        self.misses = 0
+        self.unreachable = 0
+        self.skip_until: dict[int, float] = {}   # targets this robot passes over for a while
+        self.events: list[str] = []     # what happened this step, for the trace
+        self.want_pickup = False
+        self.want_deliver = False
+
+    # ------------------------------------------------------------------ perception
+
+    def on_frame(self, depth: np.ndarray, detections: list[Detection], t: float,
+                 movable: np.ndarray | None = None) -> None:
+        """Map the frame and fuse its detections. `movable` marks pixels of targets and
+        teammates: they are left out of the map (they move, and targets must stay reachable)."""
+        self.front_clear = self.rays.front_clearance(depth, self.cfg.robot.radius + 0.05)
+        if movable is not None and movable.any():
+            depth = np.where(movable, np.nan, depth)
+        r = self.rays.rays(depth, self.pose)
+        self.know.grid.integrate_rays(r.origin, r.ends, r.hit)
+        for det in detections:
+            e, new = self.know.objects.observe(det.label, det.xyz, det.sigma, t)
+            if new:
+                self.events.append(f"discover:{e.id}")
+        self._check_target_absent(detections)
+
+    def _check_target_absent(self, detections: list[Detection]) -> None:
+        """Close to where my target should be, facing it, and not seeing it: it is gone."""
+        if self.state != "fetch" or self.target is None:
+            return
+        e = self.know.objects.entities.get(self.target)
+        if e is None:
+            return
+        x, y, th = self.pose
+        d = math.hypot(e.x - x, e.y - y)
+        bearing = abs(wrap(math.atan2(e.y - y, e.x - x) - th))
+        if d > 2.5 or bearing > 0.6:
+            return
+        if any(det.label == e.label and math.hypot(det.xyz[0] - e.x, det.xyz[1] - e.y) < 1.0
+               for det in detections):
+            self.misses = 0
+            return
+        self.misses += 1
+        if self.misses >= MISS_LIMIT:
+            self.know.objects.gone.add(e.id)
+            self.events.append(f"gone:{e.id}")
+            self._drop_task()
+
+    # ------------------------------------------------------------------ decisions
+
+    def busy(self) -> bool:
+        return self.state in ("fetch", "carry")
+
+    def _drop_task(self) -> None:
+        self.state, self.target, self.goal, self.path, self.misses = "explore", None, None, None, 0
+
+    def decide(self, t: float) -> None:
+        """Once per step: claims, goal choice, and replanning when due."""
+        if not self.alive:
+            return
+        objs = self.know.objects
+        if self.state == "fetch":
+            e = objs.entities.get(self.target)
+            if e is None or e.id in objs.gone or e.status >= Status.CARRIED or (
+                    e.status == Status.CLAIMED and e.claimer != self.id):
+                self.events.append(f"abandon:{self.target}")
+                self._drop_task()
+        if self.state in ("explore", "idle"):
+            self._try_claim(t)
+        replan = (t - self.last_plan_t >= self.co.replan_s) or self.path is None
+        if replan:
+            self._plan(t)
+
+    def _try_claim(self, t: float) -> None:
+        objs = self.know.objects
+        open_ = {i: (e.x, e.y) for i, e in objs.open_targets().items() if self.skip_until.get(i, -1) < t}
+        if not open_:
+            return
+        robots = [allocation.Candidate(self.id, self.pose[:2], False)]
+        robots += [allocation.Candidate(j, m.xy, m.busy) for j, m in self.know.teammates.items()
+                   if j != self.id]
+        tid = allocation.my_assignment(self.id, robots, open_, self.co.alpha, self.co.beta)
+        if tid is None:
+            return
+        e = objs.entities[tid]
+        objs.set_status(e, Status.CLAIMED, self.id, t)
+        if e.claimer == self.id:
+            self.state, self.target, self.path, self.misses = "fetch", tid, None, 0
+            self.events.append(f"claim:{tid}")
+
+    def _others_xy(self) -> list[tuple[float, float]]:
+        out = []
+        for j, m in self.know.teammates.items():
+            if j != self.id:
+                out.append(m.xy)
+                if m.goal is not None:
+                    out.append(m.goal)
+        return out
+
+    def _teammate_block(self, grid: OccupancyGrid) -> np.ndarray | None:
+        near = [m.xy for j, m in self.know.teammates.items()
+                if j != self.id and math.dist(m.xy, self.pose[:2]) < 4.0]
+        if not near:
+            return None
+        mask = np.zeros((grid.nx, grid.ny), bool)
+        r = int(math.ceil(0.55 / grid.cell))
+        for x, y in near:
+            i, j = int(x / grid.cell), int(y / grid.cell)
+            mask[max(i - r, 0):i + r + 1, max(j - r, 0):j + r + 1] = True
+        return mask
+
+    def _plan(self, t: float) -> None:
+        grid = self.know.grid
+        cost = planner.cell_costs(grid, self.co.inflate_m, self._teammate_block(grid))
+        cm = planner.plan_from(grid, self.pose[:2], cost)
+        self.last_plan_t = t
+        goal_cell = None
+        if self.state == "fetch":
+            e = self.know.objects.entities[self.target]
+            goal_cell = cm.nearest_reachable((e.x, e.y), self.cfg.robot.reach_m * 0.7)
+            self.goal = (e.x, e.y)
+        elif self.state == "carry":
+            x0, y0, x1, y1 = self.depot
+            slot = ((x0 + x1) / 2 + 0.4 * math.cos(self.id), (y0 + y1) / 2 + 0.4 * math.sin(self.id))
+            goal_cell = cm.nearest_reachable(slot, 1.0, closest_to_centre=True)
+            self.goal = slot
+        else:
+            goal = explore.choose_frontier(grid, cm, self.co.frontier_min_cells, self._others_xy(),
+                                           self.co.teammate_spread_m, self.blacklist)
+            if goal is None and self.blacklist:
+                self.blacklist.clear()
+                goal = explore.choose_frontier(grid, cm, self.co.frontier_min_cells, self._others_xy(),
+                                               self.co.teammate_spread_m, self.blacklist)
+            self.state = "explore" if goal is not None else "idle"
+            self.goal = goal
+            if goal is not None:
+                goal_cell = (int(goal[0] / grid.cell), int(goal[1] / grid.cell))
+        path = cm.path_to(goal_cell) if goal_cell is not None else None
+        if path is None and self.state == "fetch":
+            self.events.append(f"unreachable:{self.target}")
+            self.unreachable += 1
+            if self.unreachable >= UNREACHABLE_LIMIT:
+                self.skip_until[self.target] = t + SKIP_S
+                self.know.objects.release(self.know.objects.entities[self.target], t)
+                self._drop_task()
+                return self._plan(t)
+        else:
+            self.unreachable = 0
+        self.path = planner.simplify(path) if path is not None else None
+
+    # ------------------------------------------------------------------ control
+
+    def control(self, t: float, dt: float) -> tuple[float, float]:
+        """Wheel command (v, w) for this control tick."""
+        if not self.alive:
+            return 0.0, 0.0
+        self.history.append((t, self.pose[0], self.pose[1]))
+        if t < self.backoff_until:
+            return -0.3, 0.6 * (1 if self.id % 2 else -1)
+        if self._stuck(t):
+            self.backoff_until = t + BACKOFF_S
+            x, y, _ = self.pose
+            if self.state == "explore" and self.goal is not None:
+                self.blacklist.append((*self.goal, 1.0))
+            self.path = None
+            self.events.append("stuck")
+            return 0.0, 0.0
+        if self.path is None:
+            return 0.0, 0.0
+        v, w, reached = pure_pursuit(self.pose, self.path, self.co.lookahead_m, self.cfg.robot.max_speed,
+                                     self.cfg.robot.max_omega, goal_tol=0.35)
+        if self.state == "fetch":
+            e = self.know.objects.entities.get(self.target)
+            if e is not None and math.hypot(e.x - self.pose[0], e.y - self.pose[1]) < self.cfg.robot.reach_m * 0.85:
+                self.want_pickup = True
+                return 0.0, 0.0
+        if self.state == "carry" and self._in_depot(margin=-0.3):
+            self.want_deliver = True
+            return 0.0, 0.0
+        if reached:
+            if self.state == "explore" and self.goal is not None:
+                self.blacklist.append((*self.goal, 1.0))
+            self.path = None
+            self.last_plan_t = -np.inf
+            return 0.0, 0.0
+        v = self._yield(v)
+        if self.front_clear < self.cfg.robot.radius + 0.25 and v > 0:
+            v = 0.0
+        return v, w
+
+    def _yield(self, v: float) -> float:
+        """Slow for a teammate close ahead; the higher id gives way."""
+        x, y, th = self.pose
+        for j, m in self.know.teammates.items():
+            if j == self.id:
+                continue
+            dx, dy = m.xy[0] - x, m.xy[1] - y
+            d = math.hypot(dx, dy)
+            if d < 1.2 and abs(wrap(math.atan2(dy, dx) - th)) < 0.9:
+                if j < self.id or d < 0.7:
+                    return min(v, 0.15 if d > 0.7 else 0.0)
+        return v
+
+    def _stuck(self, t: float) -> bool:
+        if self.path is None or not self.history or t < STUCK_WINDOW_S:
+            return False
+        old = self.history
+        if old[-1][0] - old[0][0] < STUCK_WINDOW_S - 1e-6:
+            return False
+        moved = max(math.hypot(h[1] - old[-1][1], h[2] - old[-1][2]) for h in old)
+        if moved < STUCK_DIST_M:
+            self.history.clear()
+            return True
+        return False
+
+    def _in_depot(self, margin: float) -> bool:
+        x0, y0, x1, y1 = self.depot
+        x, y = self.pose[:2]
+        return x0 - margin <= x <= x1 + margin and y0 - margin <= y <= y1 + margin
+
+    # ------------------------------------------------------------------ outcomes from the world
+
+    def picked_up(self, t: float) -> None:
+        e = self.know.objects.entities[self.target]
+        self.know.objects.set_status(e, Status.CARRIED, self.id, t)
+        e.claimer = self.id
+        self.state, self.path, self.want_pickup = "carry", None, False
+        self.events.append(f"pickup:{self.target}")
+
+    def pickup_failed(self) -> None:
+        self.want_pickup = False
+        self.misses += 1
+        if self.misses >= MISS_LIMIT * 2:
+            self.know.objects.gone.add(self.target)
+            self._drop_task()
+        else:
+            self.path = None
+
+    def delivered(self, t: float) -> None:
+        e = self.know.objects.entities[self.target]
+        self.know.objects.set_status(e, Status.DELIVERED, self.id, t)
+        self.events.append(f"deliver:{self.target}")
+        self.want_deliver = False
+        self._drop_task()

@@ -1,0 +1,288 @@
+"""One episode: build the world, spawn the team, run physics, sensing, communication and
+decisions step by step, and score the outcome against ground truth."""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+import pybullet as p
+
+from testbed.agent import Agent, Knowledge, Teammate
+from testbed.config import Config
+from testbed.coordination.grid import OccupancyGrid
+from testbed.perception.detection import Detection, ideal_detections
+from testbed.perception.mapping import ColumnRays
+from testbed.robot.diffdrive import DiffDriveRobot
+from testbed.scene.objects import ObjectTable
+from testbed.sensors.camera import RgbdCamera
+from testbed.sim import layout as layout_mod
+from testbed.sim.world import SimWorld
+from testbed.trace import Trace
+from testbed.types import Status
+
+
+@dataclass
+class Seeds:
+    world: np.random.Generator
+    sensors: np.random.Generator
+    channel: np.random.Generator
+    robots: list[np.random.Generator]
+
+    @classmethod
+    def split(cls, seed: int, n: int) -> "Seeds":
+        ss = np.random.SeedSequence(seed)
+        w, s, c, r = ss.spawn(4)
+        return cls(np.random.default_rng(w), np.random.default_rng(s), np.random.default_rng(c),
+                   [np.random.default_rng(x) for x in r.spawn(n)])
+
+
+@dataclass
+class EpisodeResult:
+    metrics: dict
+    trace: Trace
+    layout: layout_mod.Layout
+    true_paths: list[np.ndarray]
+    est_paths: list[np.ndarray]
+    extras: dict = field(default_factory=dict)
+
+
+class Carry:
+    """Physical pickup (a fixed constraint to the payload point) and delivery."""
+
+    def __init__(self, world: SimWorld, robots: list[DiffDriveRobot], size: float):
+        self.world, self.robots, self.size = world, robots, size
+        n = len(world.target_ids)
+        self.state = ["floor"] * n            # floor | carried | delivered
+        self.by = [-1] * n
+        self.constraint = [None] * n
+        self.delivered_count = 0
+
+    def on_floor(self) -> np.ndarray:
+        return np.array([s == "floor" for s in self.state], bool)
+
+    def try_pickup(self, r: int, label: str, reach: float) -> int | None:
+        """The nearest floor target of this label within reach of robot r, attached."""
+        rx, ry, _ = self.robots[r].true_pose()
+        best, best_d = None, reach
+        for k, tid in enumerate(self.world.target_ids):
+            if self.state[k] != "floor" or self.world.target_labels[k] != label:
+                continue
+            tx, ty, _ = self.world.target_position(k)
+            d = math.hypot(tx - rx, ty - ry)
+            if d <= best_d:
+                best, best_d = k, d
+        if best is None:
+            return None
+        c = self.world.client
+        robot = self.robots[r]
+        tid = self.world.target_ids[best]
+        for j in range(-1, p.getNumJoints(robot.body, physicsClientId=c)):
+            p.setCollisionFilterPair(robot.body, tid, j, -1, 0, physicsClientId=c)
+        local = [-0.05, 0.0, robot.spec.payload_z * robot.spec.scale + self.size / 2]
+        pos, orn = p.getBasePositionAndOrientation(robot.body, physicsClientId=c)
+        R = np.asarray(p.getMatrixFromQuaternion(orn)).reshape(3, 3)
+        p.resetBasePositionAndOrientation(tid, (np.asarray(pos) + R @ local).tolist(), orn, physicsClientId=c)
+        self.constraint[best] = p.createConstraint(robot.body, -1, tid, -1, p.JOINT_FIXED, [0, 0, 0],
+                                                   parentFramePosition=local, childFramePosition=[0, 0, 0],
+                                                   physicsClientId=c)
+        p.changeConstraint(self.constraint[best], maxForce=500, physicsClientId=c)
+        self.state[best], self.by[best] = "carried", r
+        return best
+
+    def carried_by(self, r: int) -> int | None:
+        for k, s in enumerate(self.state):
+            if s == "carried" and self.by[k] == r:
+                return k
+        return None
+
+    def deliver(self, r: int) -> int | None:
+        k = self.carried_by(r)
+        rx, ry, _ = self.robots[r].true_pose()
+        if k is None or not self.world.in_depot(rx, ry, margin=0.3):
+            return None
+        c = self.world.client
+        p.removeConstraint(self.constraint[k], physicsClientId=c)
+        x0, y0, x1, _ = self.world.layout.depot
+        per_row = max(int((x1 - x0 - 0.2) / (self.size + 0.1)), 1)
+        i, j = self.delivered_count % per_row, self.delivered_count // per_row
+        slot = [x0 + 0.15 + self.size / 2 + i * (self.size + 0.1), y0 + 0.15 + self.size / 2 + j * (self.size + 0.1), self.size / 2]
+        tid = self.world.target_ids[k]
+        p.resetBasePositionAndOrientation(tid, slot, [0, 0, 0, 1], physicsClientId=c)
+        p.resetBaseVelocity(tid, [0, 0, 0], [0, 0, 0], physicsClientId=c)
+        p.setCollisionFilterGroupMask(tid, -1, 0, 0, physicsClientId=c)
+        p.changeDynamics(tid, -1, mass=0, physicsClientId=c)  # park it: static from now on
+        self.state[k] = "delivered"
+        self.delivered_count += 1
+        return k
+
+    def drop(self, r: int) -> int | None:
+        """A dead robot lets go of its load: it falls beside it, back on the floor."""
+        k = self.carried_by(r)
+        if k is None:
+            return None
+        c = self.world.client
+        p.removeConstraint(self.constraint[k], physicsClientId=c)
+        x, y, th = self.robots[r].true_pose()
+        p.resetBasePositionAndOrientation(self.world.target_ids[k],
+                                          [x - 0.6 * math.cos(th), y - 0.6 * math.sin(th), self.size / 2],
+                                          [0, 0, 0, 1], physicsClientId=c)
+        for j in range(-1, p.getNumJoints(self.robots[r].body, physicsClientId=c)):
+            p.setCollisionFilterPair(self.robots[r].body, self.world.target_ids[k], j, -1, 1, physicsClientId=c)
+        self.state[k], self.by[k] = "floor", -1
+        return k
+
+
+class Episode:
+    def __init__(self, cfg: Config, progress=None):
+        self.cfg = cfg
+        self.progress = progress
+        n = cfg.run.robots
+        self.seeds = Seeds.split(cfg.run.seed, n)
+        self.layout = layout_mod.generate(cfg.world, n, self.seeds.world)
+        self.world = SimWorld(cfg.world, self.layout, cfg.rates.physics_hz)
+        self.robots = [DiffDriveRobot(cfg.robot, self.world.client, s) for s in self.layout.starts]
+        self.camera = RgbdCamera(cfg.sensors.camera, self.world.client)
+        self.carry = Carry(self.world, self.robots, cfg.world.targets.size)
+        self.agents = self._make_agents()
+        self.movable_ids = np.array(self.world.target_ids + [rb.body for rb in self.robots])
+        self.trace = Trace()
+
+    # ------------------------------------------------------------------ setup
+
+    def _new_knowledge(self, owner: int) -> Knowledge:
+        return Knowledge(OccupancyGrid(self.cfg.world.size, self.cfg.coordination.grid_cell_m),
+                         ObjectTable(owner, self.cfg.scene.object_gate_m))
+
+    def _make_agents(self) -> list[Agent]:
+        cfg = self.cfg
+        mode = cfg.run.mode
+        if mode not in ("oracle", "none"):
+            raise NotImplementedError(f"mode {mode} is not available yet")
+        if cfg.perception.mode != "ideal":
+            raise NotImplementedError("realistic perception is not available yet: use --perception ideal")
+        shared = self._new_knowledge(0) if mode == "oracle" else None
+        agents = []
+        for i, robot in enumerate(self.robots):
+            rays = ColumnRays(self.camera.K, robot.cam_x, robot.cam_z, cfg.sensors.camera.max_range_m)
+            agents.append(Agent(i, cfg, shared or self._new_knowledge(i), rays, self.layout.depot))
+        return agents
+
+    # ------------------------------------------------------------------ loop
+
+    def run(self) -> EpisodeResult:
+        cfg = self.cfg
+        r = cfg.rates
+        ticks = max(int(round(r.step_s * r.control_hz)), 1)
+        dt = r.step_s / ticks
+        substeps = max(int(round(r.physics_hz * dt)), 1)
+        cam_period = 1.0 / cfg.sensors.camera.rate_hz
+        n_targets = len(self.world.target_ids)
+        discovered_step = [-1] * n_targets
+        delivered_step = [-1] * n_targets
+        distance = np.zeros(len(self.robots))
+        prev_xy = np.array([rb.true_pose()[:2] for rb in self.robots])
+        true_paths = [[xy.copy()] for xy in prev_xy]
+        est_paths = [[xy.copy()] for xy in prev_xy]
+        next_cam = 0.0
+        t = 0.0
+        wall0 = time.perf_counter()
+        step = 0
+        for step in range(1, cfg.run.max_steps + 1):
+            for _ in range(ticks):
+                for a, rb in zip(self.agents, self.robots):
+                    a.pose = rb.true_pose()
+                    v, w = a.control(t, dt)
+                    rb.command(v, w, dt)
+                self.world.step(substeps)
+                t += dt
+                xy = np.array([rb.true_pose()[:2] for rb in self.robots])
+                distance += np.hypot(*(xy - prev_xy).T)
+                prev_xy = xy
+                if t + 1e-9 >= next_cam:
+                    next_cam += cam_period
+                    self._camera_round(t, step, discovered_step)
+                self._act(t, step, delivered_step)
+            self._share(t)
+            for a in self.agents:
+                a.decide(t)
+            for i, (a, rb) in enumerate(zip(self.agents, self.robots)):
+                tx, ty, tth = rb.true_pose()
+                true_paths[i].append(np.array([tx, ty]))
+                est_paths[i].append(np.array(a.pose[:2]))
+                self.trace.add(step=step, t=t, robot=i, x_true=tx, y_true=ty, yaw_true=tth,
+                               x_est=a.pose[0], y_est=a.pose[1], yaw_est=a.pose[2], state=a.state,
+                               target=-1 if a.target is None else a.target,
+                               carrying=self.carry.carried_by(i) is not None,
+                               events=";".join(a.events),
+                               discovered=sum(s >= 0 for s in discovered_step),
+                               delivered=self.carry.delivered_count)
+                a.events = []
+            if self.progress:
+                self.progress(step, self.carry.delivered_count, n_targets)
+            if self.carry.delivered_count == n_targets:
+                break
+        wall = time.perf_counter() - wall0
+        metrics = self._metrics(step, t, distance, discovered_step, delivered_step, wall)
+        self.world.close()
+        return EpisodeResult(metrics, self.trace, self.layout,
+                             [np.array(pth) for pth in true_paths], [np.array(pth) for pth in est_paths])
+
+    def _camera_round(self, t: float, step: int, discovered_step: list[int]) -> None:
+        positions = self.world.target_positions()
+        floor = self.carry.on_floor()
+        for a, rb in zip(self.agents, self.robots):
+            if not a.alive:
+                continue
+            pos, R = rb.true_pose3d()
+            eye = pos + R @ np.array([rb.cam_x, 0.0, 0.0])
+            eye[2] = pos[2] + rb.cam_z - (rb.spec.base_z + rb.spec.wheel_radius) * rb.spec.scale
+            frame = self.camera.render(eye, R, t)
+            dets = ideal_detections(frame.seg, self.world.target_ids, self.world.target_labels,
+                                    positions, floor, eye, self.cfg.perception.detect_range_m)
+            for d in dets:
+                if d.truth >= 0 and discovered_step[d.truth] < 0:
+                    discovered_step[d.truth] = step
+            a.on_frame(frame.depth, dets, t, movable=np.isin(frame.seg, self.movable_ids))
+
+    def _act(self, t: float, step: int, delivered_step: list[int]) -> None:
+        for i, a in enumerate(self.agents):
+            if a.want_pickup:
+                e = a.know.objects.entities[a.target]
+                k = self.carry.try_pickup(i, e.label, self.cfg.robot.reach_m)
+                a.picked_up(t) if k is not None else a.pickup_failed()
+            if a.want_deliver:
+                k = self.carry.deliver(i)
+                if k is not None:
+                    delivered_step[k] = step
+                    a.delivered(t)
+                else:
+                    a.want_deliver = False
+
+    def _share(self, t: float) -> None:
+        """Oracle: every robot's pose, load and goal reach everyone, instantly."""
+        if self.cfg.run.mode != "oracle":
+            return
+        for a in self.agents:
+            if a.alive:
+                a.know.teammates[a.id] = Teammate(tuple(a.pose[:2]), t, a.busy(), a.goal)
+
+    # ------------------------------------------------------------------ scoring
+
+    def _metrics(self, steps, t, distance, discovered_step, delivered_step, wall) -> dict:
+        cfg = self.cfg
+        n = len(self.world.target_ids)
+        lat = [d - s for s, d in zip(discovered_step, delivered_step) if s >= 0 and d >= 0]
+        return {
+            "world": cfg.world.name, "mode": cfg.run.mode, "perception": cfg.perception.mode,
+            "robots": cfg.run.robots, "seed": cfg.run.seed,
+            "completed": self.carry.delivered_count == n, "steps": steps, "sim_time_s": round(t, 6),
+            "targets_total": n, "targets_delivered": self.carry.delivered_count,
+            "distance_m": float(distance.sum()), "distance_m_by_robot": [float(x) for x in distance],
+            "comm_bits": 0 if cfg.run.mode == "none" else None,
+            "discovery_step": discovered_step, "delivery_step": delivered_step,
+            "discovery_to_delivery_steps": float(np.median(lat)) if lat else None,
+            "explored_fraction": float(np.mean([a.know.grid.explored_fraction() for a in self.agents])),
+            "wall_s": wall,
+        }

@@ -1,0 +1,63 @@
+"""Depth image -> 2D rays for the occupancy grid, in whatever frame the pose is given
+(the robot's estimate in realistic mode). One ray per image column: free up to the nearest
+obstacle, or up to the farthest floor seen when the column holds no obstacle."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from testbed.sensors.camera_model import Intrinsics, pixel_grid
+
+FLOOR_Z = 0.06        # points below this height are floor
+OBSTACLE_TOP_Z = 1.8  # points above this height cannot block the robot
+
+
+@dataclass
+class Rays:
+    origin: np.ndarray    # (2,) camera position in the map frame
+    ends: np.ndarray      # (R, 2)
+    hit: np.ndarray       # (R,) bool: the ray ended on an obstacle
+
+
+class ColumnRays:
+    """Precomputes per-column geometry for one camera."""
+
+    def __init__(self, K: Intrinsics, cam_x: float, cam_z: float, max_range: float, col_stride: int = 2):
+        self.K = K
+        self.cam_x, self.cam_z = cam_x, cam_z
+        self.max_range = max_range
+        self.cols = np.arange(0, K.width, col_stride)
+        xn, yn = pixel_grid(K)
+        self.xn = xn[:, self.cols]
+        self.yn = yn[:, self.cols]
+        self.angle = np.arctan2(-self.xn[0], 1.0)  # column bearing in the robot frame
+
+    def rays(self, depth: np.ndarray, pose: tuple[float, float, float]) -> Rays:
+        d = depth[:, self.cols]
+        valid = np.isfinite(d) & (d > 0)
+        z_robot = self.cam_z - self.yn * np.where(valid, d, 0.0)      # height of each pixel's point
+        horiz = np.where(valid, d * np.sqrt(1.0 + self.xn ** 2), np.nan)  # horizontal range
+        obstacle = valid & (z_robot > FLOOR_Z) & (z_robot < OBSTACLE_TOP_Z) & (horiz <= self.max_range)
+        floor = valid & (z_robot <= FLOOR_Z) & (horiz <= self.max_range)
+        r_obs = np.where(obstacle, horiz, np.inf).min(axis=0)
+        r_floor = np.where(floor, horiz, 0.0).max(axis=0)
+        hit = np.isfinite(r_obs)
+        r = np.where(hit, r_obs, r_floor)
+        keep = r > 0.05
+        x, y, th = pose
+        cx, cy = x + self.cam_x * np.cos(th), y + self.cam_x * np.sin(th)
+        a = th + self.angle[keep]
+        ends = np.stack([cx + r[keep] * np.cos(a), cy + r[keep] * np.sin(a)], axis=1)
+        return Rays(origin=np.array([cx, cy]), ends=ends, hit=hit[keep])
+
+    def front_clearance(self, depth: np.ndarray, half_width: float) -> float:
+        """Distance to the nearest obstacle point in the corridor straight ahead."""
+        d = depth[:, self.cols]
+        valid = np.isfinite(d) & (d > 0)
+        z_robot = self.cam_z - self.yn * np.where(valid, d, 0.0)
+        lateral = np.abs(self.xn * np.where(valid, d, 0.0))
+        ahead = valid & (z_robot > FLOOR_Z) & (z_robot < OBSTACLE_TOP_Z) & (lateral < half_width)
+        if not ahead.any():
+            return np.inf
+        return float(d[ahead].min() + self.cam_x)

@@ -1,0 +1,105 @@
+"""A differential-drive (or skid-steer) robot in PyBullet: spawn from any URDF by naming its
+left and right wheel joints, drive by joint velocity control, read wheel angles and truth."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pybullet as p
+
+from testbed.assets import urdf_path
+from testbed.config import ConfigError, Pose2D, RobotSpec
+from testbed.sim.quiet import quiet_stdout
+from testbed.sim.world import yaw_of
+
+
+class DiffDriveRobot:
+    def __init__(self, spec: RobotSpec, client: int, start: Pose2D):
+        self.spec = spec
+        self.client = client
+        c = client
+        orn = p.getQuaternionFromEuler([0, 0, start.yaw])
+        with quiet_stdout():
+            try:
+                self.body = p.loadURDF(urdf_path(spec.urdf), [start.x, start.y, spec.base_z + spec.wheel_radius],
+                                       orn, globalScaling=spec.scale, physicsClientId=c)
+            except p.error as e:
+                raise ConfigError(f"cannot load robot URDF {spec.urdf}: {e}") from None
+        names = {p.getJointInfo(self.body, j, physicsClientId=c)[1].decode(): j
+                 for j in range(p.getNumJoints(self.body, physicsClientId=c))}
+        links = {p.getJointInfo(self.body, j, physicsClientId=c)[12].decode(): j
+                 for j in range(p.getNumJoints(self.body, physicsClientId=c))}
+        missing = [n for n in spec.left_wheels + spec.right_wheels if n not in names]
+        if missing:
+            raise ConfigError(f"robot URDF {spec.urdf} has no joint named {missing[0]}")
+        self.left = [names[n] for n in spec.left_wheels]
+        self.right = [names[n] for n in spec.right_wheels]
+        self.wheels = self.left + self.right
+        self.camera_link = links.get(spec.camera_link, -1)
+        # free every other joint's default motor so passive joints (casters) roll
+        for j in range(p.getNumJoints(self.body, physicsClientId=c)):
+            if j not in self.wheels and p.getJointInfo(self.body, j, physicsClientId=c)[2] != p.JOINT_FIXED:
+                p.setJointMotorControl2(self.body, j, p.VELOCITY_CONTROL, force=0, physicsClientId=c)
+        for j in self.wheels:
+            p.changeDynamics(self.body, j, lateralFriction=1.0, physicsClientId=c)
+        for j in range(-1, p.getNumJoints(self.body, physicsClientId=c)):
+            if j not in self.wheels:
+                p.changeDynamics(self.body, j, lateralFriction=0.0, physicsClientId=c)
+        self.v_cmd = 0.0
+        self.w_cmd = 0.0
+        self.cam_x, self.cam_z = self._camera_mount()
+
+    # ------------------------------------------------------------------ command
+
+    def command(self, v: float, w: float, dt: float) -> None:
+        """Set forward speed v [m/s] and turn rate w [rad/s], limited by the spec."""
+        s = self.spec
+        v = float(np.clip(v, -s.max_speed, s.max_speed))
+        w = float(np.clip(w, -s.max_omega, s.max_omega))
+        dv = s.max_accel * dt
+        self.v_cmd = float(np.clip(v, self.v_cmd - dv, self.v_cmd + dv))
+        self.w_cmd = w
+        r = s.wheel_radius * s.scale
+        half = s.track * s.scale / 2
+        wl = (self.v_cmd - self.w_cmd * half) / r
+        wr = (self.v_cmd + self.w_cmd * half) / r
+        vel = [wl] * len(self.left) + [wr] * len(self.right)
+        p.setJointMotorControlArray(self.body, self.wheels, p.VELOCITY_CONTROL, targetVelocities=vel,
+                                    forces=[s.wheel_force] * len(self.wheels), physicsClientId=self.client)
+
+    def stop(self) -> None:
+        self.v_cmd = self.w_cmd = 0.0
+        p.setJointMotorControlArray(self.body, self.wheels, p.VELOCITY_CONTROL,
+                                    targetVelocities=[0.0] * len(self.wheels),
+                                    forces=[self.spec.wheel_force] * len(self.wheels), physicsClientId=self.client)
+
+    # ------------------------------------------------------------------ truth and encoders
+
+    def wheel_angles(self) -> tuple[float, float]:
+        """Mean joint angle of the left and of the right wheels [rad]."""
+        states = p.getJointStates(self.body, self.wheels, physicsClientId=self.client)
+        a = [s[0] for s in states]
+        n = len(self.left)
+        return float(np.mean(a[:n])), float(np.mean(a[n:]))
+
+    def true_pose(self) -> tuple[float, float, float]:
+        pos, orn = p.getBasePositionAndOrientation(self.body, physicsClientId=self.client)
+        return pos[0], pos[1], yaw_of(orn)
+
+    def true_pose3d(self) -> tuple[np.ndarray, np.ndarray]:
+        pos, orn = p.getBasePositionAndOrientation(self.body, physicsClientId=self.client)
+        return np.asarray(pos), np.asarray(p.getMatrixFromQuaternion(orn)).reshape(3, 3)
+
+    def _camera_mount(self) -> tuple[float, float]:
+        """Camera position as (forward offset in the base frame, height above the ground)."""
+        if self.camera_link < 0:
+            return 0.0, self.spec.camera_height
+        st = p.getLinkState(self.body, self.camera_link, computeForwardKinematics=True,
+                            physicsClientId=self.client)
+        pos, R = self.true_pose3d()
+        return float((R.T @ (np.asarray(st[4]) - pos))[0]), float(st[4][2])
+
+    def tilt(self) -> float:
+        """Angle between the base z axis and the world vertical [rad] (tipping check)."""
+        _, R = self.true_pose3d()
+        return math.acos(float(np.clip(R[2, 2], -1, 1)))

@@ -1,0 +1,102 @@
+"""A robot's table of object entities: its own detections and what teammates reported.
+Association by label within a gate, confidence-weighted fusion, statuses merged monotonically
+(delivered > carried > claimed > unassigned), concurrent claims broken deterministically."""
+from __future__ import annotations
+
+import copy
+
+import numpy as np
+
+from testbed.types import Entity, Status
+
+MIN_SIGMA = 0.02
+
+
+def _claim_wins(new: Entity, old: Entity) -> bool:
+    """Between two claims on one entity: the earlier stamp wins, then the lower robot id."""
+    return (new.stamp, new.claimer) < (old.stamp, old.claimer)
+
+
+class ObjectTable:
+    def __init__(self, owner: int, gate_m: float):
+        self.owner = owner
+        self.gate = gate_m
+        self.entities: dict[int, Entity] = {}
+        self._next = 0
+        self.gone: set[int] = set()      # entities this robot saw to be absent
+
+    def _nearest(self, label: str, xyz, exclude=()) -> Entity | None:
+        best, best_d = None, self.gate
+        for e in self.entities.values():
+            if e.label != label or e.id in exclude or e.status >= Status.CARRIED:
+                continue
+            d = float(np.hypot(e.x - xyz[0], e.y - xyz[1]))
+            if d <= best_d:
+                best, best_d = e, d
+        return best
+
+    def observe(self, label: str, xyz, sigma: float, t: float) -> tuple[Entity, bool]:
+        """Fuse one own detection; returns (entity, is_new)."""
+        e = self._nearest(label, xyz)
+        if e is None:
+            eid = (self.owner << 16) | self._next
+            self._next += 1
+            e = Entity(eid, label, float(xyz[0]), float(xyz[1]), float(xyz[2]), 0.0,
+                       max(sigma, MIN_SIGMA), Status.UNASSIGNED, -1, t)
+            self.entities[eid] = e
+            self.gone.discard(eid)
+            return e, True
+        self._fuse_position(e, xyz, sigma)
+        e.stamp = max(e.stamp, t)
+        self.gone.discard(e.id)
+        return e, False
+
+    @staticmethod
+    def _fuse_position(e: Entity, xyz, sigma: float) -> None:
+        w_old, w_new = 1.0 / e.sigma ** 2, 1.0 / max(sigma, MIN_SIGMA) ** 2
+        k = w_new / (w_old + w_new)
+        e.x += k * (xyz[0] - e.x)
+        e.y += k * (xyz[1] - e.y)
+        e.z += k * (xyz[2] - e.z)
+        # keep some uncertainty: targets do not move, but the frame drifts
+        e.sigma = max(float(np.sqrt(1.0 / (w_old + w_new))), MIN_SIGMA)
+
+    def merge(self, other: Entity) -> Entity:
+        """Fuse an entity received from a teammate."""
+        mine = self.entities.get(other.id)
+        if mine is None:
+            twin = self._nearest(other.label, (other.x, other.y, other.z))
+            if twin is not None and twin.status == other.status == Status.UNASSIGNED and twin.id > other.id:
+                # the same target known under two ids: keep the lower id
+                del self.entities[twin.id]
+                other = copy.copy(other)
+                self._fuse_position(other, (twin.x, twin.y, twin.z), twin.sigma)
+            mine = copy.copy(other)
+            self.entities[other.id] = mine
+            return mine
+        if other.status >= Status.CARRIED or mine.status < Status.CARRIED:
+            self._fuse_position(mine, (other.x, other.y, other.z), other.sigma)
+        self.set_status(mine, other.status, other.claimer, other.stamp)
+        return mine
+
+    def set_status(self, e: Entity, status: Status, claimer: int, stamp: float) -> bool:
+        """Monotone status merge; returns True if anything changed."""
+        if status > e.status:
+            e.status, e.claimer, e.stamp = Status(status), claimer, stamp
+            return True
+        if status == e.status and status in (Status.CLAIMED, Status.CARRIED) and claimer != e.claimer:
+            cand = Entity(e.id, e.label, e.x, e.y, e.z, e.theta, e.sigma, status, claimer, stamp)
+            if claimer >= 0 and (e.claimer < 0 or _claim_wins(cand, e)):
+                e.claimer, e.stamp = claimer, stamp
+                return True
+        return False
+
+    def release(self, e: Entity, stamp: float) -> None:
+        """A lapsed claim (or a load dropped by a dead robot): the status stays, so statuses
+        never go backwards, but the claimer becomes -1 and the target returns to the pool."""
+        if e.status in (Status.CLAIMED, Status.CARRIED):
+            e.claimer, e.stamp = -1, stamp
+
+    def open_targets(self) -> dict[int, Entity]:
+        return {i: e for i, e in self.entities.items() if i not in self.gone and (
+            e.status == Status.UNASSIGNED or (e.status < Status.DELIVERED and e.claimer < 0))}
