@@ -23,6 +23,8 @@ STUCK_DIST_M = 0.3
 BACKOFF_S = 1.5
 MISS_LIMIT = 3
 UNREACHABLE_LIMIT = 5
+PICKUP_AT = 0.8          # try a pickup inside this fraction of the reach
+FINAL_APPROACH_M = 1.2
 SKIP_S = 30.0
 
 
@@ -71,12 +73,15 @@ class Agent:
     # ------------------------------------------------------------------ perception
 
     def on_frame(self, depth: np.ndarray, detections: list[Detection], t: float,
-                 movable: np.ndarray | None = None) -> None:
-        """Map the frame and fuse its detections. `movable` marks pixels of targets and
-        teammates: they are left out of the map (they move, and targets must stay reachable)."""
+                 targets: np.ndarray | None = None, teammates: np.ndarray | None = None) -> None:
+        """Map the frame and fuse its detections. Pixels of targets and of teammates are left
+        out of the map (they move, and targets must stay reachable); teammates still count
+        for the safety stop."""
+        if targets is not None and targets.any():
+            depth = np.where(targets, np.nan, depth)
         self.front_clear = self.rays.front_clearance(depth, self.cfg.robot.radius + 0.05)
-        if movable is not None and movable.any():
-            depth = np.where(movable, np.nan, depth)
+        if teammates is not None and teammates.any():
+            depth = np.where(teammates, np.nan, depth)
         r = self.rays.rays(depth, self.pose)
         self.know.grid.integrate_rays(r.origin, r.ends, r.hit)
         for det in detections:
@@ -226,15 +231,18 @@ class Agent:
             self.path = None
             self.events.append("stuck")
             return 0.0, 0.0
+        if self.state == "fetch":
+            e = self.know.objects.entities.get(self.target)
+            d = math.hypot(e.x - self.pose[0], e.y - self.pose[1]) if e is not None else np.inf
+            if d < self.cfg.robot.reach_m * PICKUP_AT:
+                self.want_pickup = True
+                return 0.0, 0.0
+            if d < FINAL_APPROACH_M:
+                return self._approach(e.x, e.y)
         if self.path is None:
             return 0.0, 0.0
         v, w, reached = pure_pursuit(self.pose, self.path, self.co.lookahead_m, self.cfg.robot.max_speed,
                                      self.cfg.robot.max_omega, goal_tol=0.35)
-        if self.state == "fetch":
-            e = self.know.objects.entities.get(self.target)
-            if e is not None and math.hypot(e.x - self.pose[0], e.y - self.pose[1]) < self.cfg.robot.reach_m * 0.85:
-                self.want_pickup = True
-                return 0.0, 0.0
         if self.state == "carry" and self._in_depot(margin=-0.3):
             self.want_deliver = True
             return 0.0, 0.0
@@ -246,6 +254,15 @@ class Agent:
             return 0.0, 0.0
         v = self._yield(v)
         if self.front_clear < self.cfg.robot.radius + 0.25 and v > 0:
+            v = 0.0
+        return v, w
+
+    def _approach(self, x: float, y: float) -> tuple[float, float]:
+        """Last metre to a target: head straight for it, slowly."""
+        alpha = wrap(math.atan2(y - self.pose[1], x - self.pose[0]) - self.pose[2])
+        w = float(np.clip(2.0 * alpha, -self.cfg.robot.max_omega, self.cfg.robot.max_omega))
+        v = 0.0 if abs(alpha) > 0.6 else 0.35 * math.cos(alpha)
+        if self.front_clear < self.cfg.robot.radius + 0.1:
             v = 0.0
         return v, w
 

@@ -146,7 +146,8 @@ class Episode:
         self.camera = RgbdCamera(cfg.sensors.camera, self.world.client)
         self.carry = Carry(self.world, self.robots, cfg.world.targets.size)
         self.agents = self._make_agents()
-        self.movable_ids = np.array(self.world.target_ids + [rb.body for rb in self.robots])
+        self.target_ids = np.array(self.world.target_ids)
+        self.robot_ids = np.array([rb.body for rb in self.robots])
         self.trace = Trace()
 
     # ------------------------------------------------------------------ setup
@@ -244,7 +245,8 @@ class Episode:
             for d in dets:
                 if d.truth >= 0 and discovered_step[d.truth] < 0:
                     discovered_step[d.truth] = step
-            a.on_frame(frame.depth, dets, t, movable=np.isin(frame.seg, self.movable_ids))
+            a.on_frame(frame.depth, dets, t, targets=np.isin(frame.seg, self.target_ids),
+                       teammates=np.isin(frame.seg, self.robot_ids))
 
     def _act(self, t: float, step: int, delivered_step: list[int]) -> None:
         for i, a in enumerate(self.agents):

@@ -9,7 +9,7 @@ from testbed.settings_base import Section
 class ChannelConfig(Section):
     bmax_bits: int = Field(700_000, ge=1, description="aggregate bits per step, all robots")
     loss: float = Field(0.0, ge=0, le=1, description="Bernoulli packet loss probability")
-    loss_model: Literal["bernoulli", "gilbert-elliott", "range"] = "bernoulli"
+    loss_model: Literal["none", "bernoulli", "gilbert-elliott", "range"] = "bernoulli"
     ge_p: float = Field(0.01, ge=0, le=1, description="Gilbert-Elliott good->bad")
     ge_r: float = Field(0.5, ge=0, le=1, description="Gilbert-Elliott bad->good")
     ge_loss_good: float = Field(0.0, ge=0, le=1)
@@ -21,6 +21,11 @@ class ChannelConfig(Section):
     range_pl0_db: float = Field(40.0)
     range_tx_dbm: float = Field(0.0)
     range_noise_dbm: float = Field(-90.0)
+    range_d0_m: float = Field(1.0, gt=0, description="reference distance d0 of the path-loss model")
+    blackouts: list[tuple[int, int]] = Field(
+        [], description="step windows [a, b] (inclusive) in which nothing is delivered")
+    mtu_bytes: int = Field(0, ge=0, description="largest packet; bigger ones are fragmented; 0 = bmax_bits / 8")
+    queue_bits: int = Field(0, ge=0, description="per-robot send queue bound; 0 = unbounded")
 
 
 class CommsConfig(Section):
@@ -35,3 +40,6 @@ class CommsConfig(Section):
     compress: bool = True
     hmac_key: str = ""
     hmac_bytes: int = Field(8, ge=4, le=32)
+    anchor_step_m: float = Field(0.01, gt=0, description="fixed-point resolution of anchor positions")
+    replay_window: int = Field(1024, ge=1, description="sequence numbers older than this are rejected")
+    reassembly_timeout_steps: int = Field(50, ge=1, description="incomplete fragmented messages expire")

@@ -1,0 +1,151 @@
+"""The `testbed` command line. Heavy modules (pybullet, torch, open3d) are imported inside
+the commands, so `testbed --help` stays fast."""
+from __future__ import annotations
+
+import datetime as _dt
+import json
+import sys
+from pathlib import Path
+
+import click
+
+from testbed.config import MODES, ConfigError
+
+
+class UserError(Exception):
+    """A problem the user can fix; printed as one line, exit 2."""
+
+
+def fail(msg: str, code: int = 2):
+    click.echo(f"testbed: error: {msg}", err=True)
+    sys.exit(code)
+
+
+def load_config(world: str, config_files, overrides, **run):
+    from testbed import config
+
+    return config.load(world, list(config_files), list(overrides), **run)
+
+
+def progress_bar(total_steps: int, label: str):
+    """A tqdm bar on a terminal, nothing otherwise. Returns (callback, close)."""
+    if not sys.stderr.isatty():
+        return None, lambda: None
+    from tqdm import tqdm
+
+    bar = tqdm(total=total_steps, desc=label, unit="step", leave=False, dynamic_ncols=True)
+
+    def update(step, delivered, targets):
+        bar.n = step
+        bar.set_postfix_str(f"delivered {delivered}/{targets}", refresh=False)
+        bar.refresh()
+
+    return update, bar.close
+
+
+SUMMARY_KEYS = ["world", "mode", "perception", "robots", "seed", "completed", "steps", "targets_delivered",
+                "targets_total", "distance_m", "comm_bits", "ate_ekf_m", "ate_odom_m", "wall_s"]
+
+
+def print_summary(metrics: dict, out: Path) -> None:
+    rows = [(k, metrics[k]) for k in SUMMARY_KEYS if k in metrics]
+    width = max(len(k) for k, _ in rows)
+    for k, v in rows:
+        if isinstance(v, float):
+            v = f"{v:.3f}" if abs(v) < 1e4 else f"{v:.4g}"
+        click.echo(f"  {k:<{width}}  {v}")
+    click.echo(f"  {'output':<{width}}  {out}")
+
+
+@click.group(context_settings={"help_option_names": ["-h", "--help"]})
+@click.version_option(package_name="testbed")
+def cli():
+    """testbed: multi-robot search and transport in PyBullet, semantic vs raw communication."""
+
+
+@cli.command()
+def worlds():
+    """List the shipped worlds."""
+    from testbed import config
+    from testbed.worlds_index import shipped
+
+    for name, path in sorted(shipped().items()):
+        w = config.read_yaml(path).get("world", {})
+        size = w.get("size", ["?", "?"])
+        n = w.get("targets", {}).get("count", "?")
+        click.echo(f"{name:<12} {size[0]} x {size[1]} m, {n} targets   {path}")
+
+
+def common_run_options(f):
+    opts = [
+        click.option("--mode", type=click.Choice(MODES), default=None, help="communication mode"),
+        click.option("--robots", type=int, default=None, help="team size (1-12)"),
+        click.option("--seed", type=int, default=None),
+        click.option("--steps", "max_steps", type=int, default=None, help="maximum steps"),
+        click.option("--perception", type=click.Choice(["realistic", "ideal"]), default=None,
+                     help="ideal: ground-truth pose and segmentation (ablation)"),
+        click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE",
+                     help="override any config key, e.g. --set noise.scale=2 (repeatable)"),
+        click.option("--config", "config_files", multiple=True, type=click.Path(),
+                     help="partial YAML layered over the world's defaults (repeatable)"),
+    ]
+    for o in reversed(opts):
+        f = o(f)
+    return f
+
+
+def resolve(world, mode, robots, seed, max_steps, perception, overrides, config_files, profile=None):
+    overrides = list(overrides)
+    if perception:
+        overrides.append(f"perception.mode={perception}")
+    return load_config(world, config_files, overrides, mode=mode, robots=robots, seed=seed,
+                       max_steps=max_steps, profile=profile)
+
+
+@cli.command()
+@click.argument("world")
+@common_run_options
+@click.option("--out", type=click.Path(), default=None, help="output folder (default runs/<world>-<mode>-<time>)")
+@click.option("--profile", is_flag=True, default=None, help="time every stage")
+@click.option("--no-plot", is_flag=True, help="skip the trajectory plot")
+@click.option("--json", "as_json", is_flag=True, help="print metrics.json instead of the summary")
+def run(world, mode, robots, seed, max_steps, perception, overrides, config_files, out, profile, no_plot, as_json):
+    """Run one episode in WORLD (a shipped name or a YAML path)."""
+    from testbed.runner import run_to_dir
+
+    cfg = resolve(world, mode, robots, seed, max_steps, perception, overrides, config_files, profile)
+    stamp = _dt.datetime.now().strftime("%Y%m%d-%H%M%S")
+    out = Path(out or f"runs/{cfg.world.name}-{cfg.run.mode}-{stamp}")
+    update, close = progress_bar(cfg.run.max_steps, f"{cfg.world.name}/{cfg.run.mode}")
+    try:
+        metrics = run_to_dir(cfg, out, progress=update, plot=not no_plot)
+    finally:
+        close()
+    if as_json:
+        click.echo(json.dumps(metrics, indent=2))
+    else:
+        print_summary(metrics, out)
+
+
+def main(argv=None):
+    try:
+        cli.main(args=argv, prog_name="testbed", standalone_mode=False)
+    except click.exceptions.Abort:
+        fail("interrupted", 130)
+    except KeyboardInterrupt:
+        fail("interrupted: nothing was lost; the unfinished run has no metrics.json", 130)
+    except click.UsageError as e:
+        fail(e.format_message())
+    except click.ClickException as e:
+        fail(e.format_message(), e.exit_code)
+    except (ConfigError, UserError) as e:
+        fail(str(e))
+    except BrokenPipeError:
+        sys.exit(0)
+    except NotImplementedError as e:
+        fail(str(e))
+    return 0
+
+
+if __name__ == "__main__":
+    main()

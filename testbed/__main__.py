@@ -1,0 +1,4 @@
+"""`python -m testbed` is the `testbed` command."""
+from testbed.cli.main import main
+
+main()

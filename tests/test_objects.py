@@ -1,0 +1,43 @@
+from testbed.scene.objects import ObjectTable
+from testbed.types import Entity, Status
+
+
+def test_detections_associate_within_gate_and_fuse():
+    t = ObjectTable(owner=1, gate_m=1.0)
+    e, new = t.observe("red", (1.0, 1.0, 0.1), 0.1, 0.0)
+    assert new and e.id == (1 << 16)
+    e2, new2 = t.observe("red", (1.2, 1.0, 0.1), 0.1, 1.0)
+    assert not new2 and e2 is e and 1.0 < e.x < 1.2
+    _, new3 = t.observe("blue", (1.2, 1.0, 0.1), 0.1, 1.0)
+    assert new3
+
+
+def test_status_is_monotone_and_claims_tie_break():
+    t = ObjectTable(owner=0, gate_m=1.0)
+    e, _ = t.observe("red", (0, 0, 0), 0.1, 0.0)
+    assert t.set_status(e, Status.CARRIED, 2, 5.0)
+    assert not t.set_status(e, Status.CLAIMED, 1, 6.0)
+    assert e.status == Status.CARRIED
+    f, _ = t.observe("blue", (5, 5, 0), 0.1, 0.0)
+    t.set_status(f, Status.CLAIMED, 3, 2.0)
+    t.set_status(f, Status.CLAIMED, 1, 2.0)     # same time: lower id wins
+    assert f.claimer == 1
+    t.set_status(f, Status.CLAIMED, 0, 3.0)     # later claim loses
+    assert f.claimer == 1
+
+
+def test_released_claim_returns_to_pool_without_going_back():
+    t = ObjectTable(owner=0, gate_m=1.0)
+    e, _ = t.observe("red", (0, 0, 0), 0.1, 0.0)
+    t.set_status(e, Status.CLAIMED, 4, 1.0)
+    assert e.id not in t.open_targets()
+    t.release(e, 9.0)
+    assert e.status == Status.CLAIMED and e.id in t.open_targets()
+
+
+def test_merge_received_duplicate_keeps_lower_id():
+    t = ObjectTable(owner=5, gate_m=1.0)
+    mine, _ = t.observe("red", (2.0, 2.0, 0.1), 0.1, 0.0)
+    theirs = Entity(id=3, label="red", x=2.3, y=2.0, z=0.1, theta=0.0, sigma=0.1)
+    t.merge(theirs)
+    assert list(t.entities) == [3] and mine.id not in t.entities
