@@ -133,7 +133,8 @@ class RobotSpec(Section):
     wheel_force: float = Field(40.0, gt=0, description="max motor force/torque")
     radius: float = Field(0.3, gt=0, description="footprint radius for planning [m]")
     camera_link: str = "camera_link"
-    camera_height: float = Field(0.4, gt=0, description="used when the URDF has no camera link")
+    camera_height: float = Field(0.4, gt=0, description="camera height when the URDF has no camera link")
+    camera_x: float = Field(0.2, description="camera forward offset when the URDF has no camera link")
     payload_z: float = Field(0.2, description="height of the payload point above the base origin")
     reach_m: float = Field(0.7, gt=0, description="pickup distance")
     base_z: float = Field(0.0, description="spawn height of the base origin")

@@ -166,7 +166,8 @@ class Episode:
         shared = self._new_knowledge(0) if mode == "oracle" else None
         agents = []
         for i, robot in enumerate(self.robots):
-            rays = ColumnRays(self.camera.K, robot.cam_x, robot.cam_z, cfg.sensors.camera.max_range_m)
+            rays = ColumnRays(self.camera.K, robot.cam_x, robot.cam_z, cfg.sensors.camera.max_range_m,
+                              self_radius=cfg.robot.radius)
             agents.append(Agent(i, cfg, shared or self._new_knowledge(i), rays, self.layout.depot))
         return agents
 
@@ -236,16 +237,17 @@ class Episode:
         for a, rb in zip(self.agents, self.robots):
             if not a.alive:
                 continue
-            pos, R = rb.true_pose3d()
-            eye = pos + R @ np.array([rb.cam_x, 0.0, 0.0])
-            eye[2] = pos[2] + rb.cam_z - (rb.spec.base_z + rb.spec.wheel_radius) * rb.spec.scale
+            eye, R = rb.camera_eye()
             frame = self.camera.render(eye, R, t)
             dets = ideal_detections(frame.seg, self.world.target_ids, self.world.target_labels,
                                     positions, floor, eye, self.cfg.perception.detect_range_m)
             for d in dets:
                 if d.truth >= 0 and discovered_step[d.truth] < 0:
                     discovered_step[d.truth] = step
-            a.on_frame(frame.depth, dets, t, targets=np.isin(frame.seg, self.target_ids),
+            # own-body pixels are dropped as by a calibrated self-mask; teammates and targets
+            # are masked here in ideal mode only (realistic perception finds them itself)
+            depth = np.where(frame.seg == rb.body, np.nan, frame.depth)
+            a.on_frame(depth, dets, t, targets=np.isin(frame.seg, self.target_ids),
                        teammates=np.isin(frame.seg, self.robot_ids))
 
     def _act(self, t: float, step: int, delivered_step: list[int]) -> None:

@@ -56,7 +56,7 @@ def test_third_party_urdf_robot_completes(tmp_path):
         "perception.mode=ideal", "run.max_steps=250", "world.targets.count=1", "robot.urdf=husky/husky.urdf",
         "robot.left_wheels=[front_left_wheel, rear_left_wheel]",
         "robot.right_wheels=[front_right_wheel, rear_right_wheel]",
-        "robot.wheel_radius=0.1651", "robot.track=0.555", "robot.camera_link=none", "robot.camera_height=0.45",
+        "robot.wheel_radius=0.1651", "robot.track=0.555", "robot.camera_link=none", "robot.camera_height=0.5", "robot.camera_x=0.5",
         "robot.radius=0.45", "robot.payload_z=0.25", "robot.max_speed=0.8", "robot.wheel_force=60",
         "robot.reach_m=0.9"], mode="oracle", robots=1)
     m = run_to_dir(cfg, tmp_path / "husky", plot=False)

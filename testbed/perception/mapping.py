@@ -23,10 +23,12 @@ class Rays:
 class ColumnRays:
     """Precomputes per-column geometry for one camera."""
 
-    def __init__(self, K: Intrinsics, cam_x: float, cam_z: float, max_range: float, col_stride: int = 2):
+    def __init__(self, K: Intrinsics, cam_x: float, cam_z: float, max_range: float, col_stride: int = 2,
+                 self_radius: float = 0.0):
         self.K = K
         self.cam_x, self.cam_z = cam_x, cam_z
         self.max_range = max_range
+        self.self_radius = self_radius  # points this close to the base centre are the robot itself
         self.cols = np.arange(0, K.width, col_stride)
         xn, yn = pixel_grid(K)
         self.xn = xn[:, self.cols]
@@ -38,6 +40,8 @@ class ColumnRays:
         valid = np.isfinite(d) & (d > 0)
         z_robot = self.cam_z - self.yn * np.where(valid, d, 0.0)      # height of each pixel's point
         horiz = np.where(valid, d * np.sqrt(1.0 + self.xn ** 2), np.nan)  # horizontal range
+        if self.self_radius > 0:
+            valid &= np.hypot(self.cam_x + d, self.xn * d) > self.self_radius
         obstacle = valid & (z_robot > FLOOR_Z) & (z_robot < OBSTACLE_TOP_Z) & (horiz <= self.max_range)
         floor = valid & (z_robot <= FLOOR_Z) & (horiz <= self.max_range)
         r_obs = np.where(obstacle, horiz, np.inf).min(axis=0)

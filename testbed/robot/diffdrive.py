@@ -93,11 +93,22 @@ class DiffDriveRobot:
     def _camera_mount(self) -> tuple[float, float]:
         """Camera position as (forward offset in the base frame, height above the ground)."""
         if self.camera_link < 0:
-            return 0.0, self.spec.camera_height
+            return self.spec.camera_x, self.spec.camera_height
         st = p.getLinkState(self.body, self.camera_link, computeForwardKinematics=True,
                             physicsClientId=self.client)
         pos, R = self.true_pose3d()
         return float((R.T @ (np.asarray(st[4]) - pos))[0]), float(st[4][2])
+
+    def camera_eye(self) -> tuple[np.ndarray, np.ndarray]:
+        """World position of the camera and the base rotation (the camera looks along +x)."""
+        pos, R = self.true_pose3d()
+        if self.camera_link >= 0:
+            st = p.getLinkState(self.body, self.camera_link, computeForwardKinematics=True,
+                                physicsClientId=self.client)
+            return np.asarray(st[4]), R
+        eye = pos + R @ np.array([self.cam_x, 0.0, 0.0])
+        eye[2] = self.cam_z  # flat floor at z = 0
+        return eye, R
 
     def tilt(self) -> float:
         """Angle between the base z axis and the world vertical [rad] (tipping check)."""
