@@ -34,6 +34,7 @@ class Teammate:
     stamp: float
     busy: bool = False
     goal: tuple[float, float] | None = None
+    heard: float = 0.0      # receiver's time when last heard from
 
 
 @dataclass
@@ -69,6 +70,20 @@ class Agent:
         self.events: list[str] = []     # what happened this step, for the trace
         self.want_pickup = False
         self.want_deliver = False
+        self.touched: set[int] = set()    # entities this robot observed since its last message
+        self.status_news: list[int] = []  # entities whose status this robot changed
+        self.cov = np.zeros((3, 3))
+
+    def pose_cov(self) -> np.ndarray:
+        return self.cov
+
+    def take_touched(self) -> set[int]:
+        out, self.touched = self.touched, set()
+        return out
+
+    def take_status_news(self) -> list[int]:
+        out, self.status_news = self.status_news, []
+        return list(dict.fromkeys(out))
 
     # ------------------------------------------------------------------ perception
 
@@ -86,6 +101,7 @@ class Agent:
         self.know.grid.integrate_rays(r.origin, r.ends, r.hit)
         for det in detections:
             e, new = self.know.objects.observe(det.label, det.xyz, det.sigma, t)
+            self.touched.add(e.id)
             if new:
                 self.events.append(f"discover:{e.id}")
         self._check_target_absent(detections)
@@ -94,7 +110,7 @@ class Agent:
         """Close to where my target should be, facing it, and not seeing it: it is gone."""
         if self.state != "fetch" or self.target is None:
             return
-        e = self.know.objects.entities.get(self.target)
+        e = self.know.objects.get(self.target)
         if e is None:
             return
         x, y, th = self.pose
@@ -126,7 +142,9 @@ class Agent:
             return
         objs = self.know.objects
         if self.state == "fetch":
-            e = objs.entities.get(self.target)
+            e = objs.get(self.target)
+            if e is not None:
+                self.target = e.id   # follow a merge of duplicate ids
             if e is None or e.id in objs.gone or e.status >= Status.CARRIED or (
                     e.status == Status.CLAIMED and e.claimer != self.id):
                 self.events.append(f"abandon:{self.target}")
@@ -153,6 +171,7 @@ class Agent:
         if e.claimer == self.id:
             self.state, self.target, self.path, self.misses = "fetch", tid, None, 0
             self.events.append(f"claim:{tid}")
+            self.status_news.append(tid)
 
     def _others_xy(self) -> list[tuple[float, float]]:
         out = []
@@ -182,7 +201,7 @@ class Agent:
         self.last_plan_t = t
         goal_cell = None
         if self.state == "fetch":
-            e = self.know.objects.entities[self.target]
+            e = self.know.objects.get(self.target)
             goal_cell = cm.nearest_reachable((e.x, e.y), self.cfg.robot.reach_m * 0.7)
             self.goal = (e.x, e.y)
         elif self.state == "carry":
@@ -207,7 +226,7 @@ class Agent:
             self.unreachable += 1
             if self.unreachable >= UNREACHABLE_LIMIT:
                 self.skip_until[self.target] = t + SKIP_S
-                self.know.objects.release(self.know.objects.entities[self.target], t)
+                self.know.objects.release(self.know.objects.get(self.target), t)
                 self._drop_task()
                 return self._plan(t)
         else:
@@ -232,7 +251,7 @@ class Agent:
             self.events.append("stuck")
             return 0.0, 0.0
         if self.state == "fetch":
-            e = self.know.objects.entities.get(self.target)
+            e = self.know.objects.get(self.target)
             d = math.hypot(e.x - self.pose[0], e.y - self.pose[1]) if e is not None else np.inf
             if d < self.cfg.robot.reach_m * PICKUP_AT:
                 self.want_pickup = True
@@ -299,9 +318,10 @@ class Agent:
     # ------------------------------------------------------------------ outcomes from the world
 
     def picked_up(self, t: float) -> None:
-        e = self.know.objects.entities[self.target]
+        e = self.know.objects.get(self.target)
         self.know.objects.set_status(e, Status.CARRIED, self.id, t)
         e.claimer = self.id
+        self.status_news.append(e.id)
         self.state, self.path, self.want_pickup = "carry", None, False
         self.events.append(f"pickup:{self.target}")
 
@@ -315,8 +335,9 @@ class Agent:
             self.path = None
 
     def delivered(self, t: float) -> None:
-        e = self.know.objects.entities[self.target]
+        e = self.know.objects.get(self.target)
         self.know.objects.set_status(e, Status.DELIVERED, self.id, t)
+        self.status_news.append(e.id)
         self.events.append(f"deliver:{self.target}")
         self.want_deliver = False
         self._drop_task()

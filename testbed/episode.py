@@ -146,6 +146,7 @@ class Episode:
         self.camera = RgbdCamera(cfg.sensors.camera, self.world.client)
         self.carry = Carry(self.world, self.robots, cfg.world.targets.size)
         self.agents = self._make_agents()
+        self._make_radio()
         self.target_ids = np.array(self.world.target_ids)
         self.robot_ids = np.array([rb.body for rb in self.robots])
         self.trace = Trace()
@@ -159,8 +160,6 @@ class Episode:
     def _make_agents(self) -> list[Agent]:
         cfg = self.cfg
         mode = cfg.run.mode
-        if mode not in ("oracle", "none"):
-            raise NotImplementedError(f"mode {mode} is not available yet")
         if cfg.perception.mode != "ideal":
             raise NotImplementedError("realistic perception is not available yet: use --perception ideal")
         shared = self._new_knowledge(0) if mode == "oracle" else None
@@ -170,6 +169,38 @@ class Episode:
                               self_radius=cfg.robot.radius)
             agents.append(Agent(i, cfg, shared or self._new_knowledge(i), rays, self.layout.depot))
         return agents
+
+    def _make_radio(self) -> None:
+        """Semantic and raw modes talk over the radio; oracle and none do not."""
+        self.radio = None
+        if self.cfg.run.mode not in ("semantic", "raw"):
+            return
+        from testbed.comms.radio import Radio
+        from testbed.comms.talkers import RawTalker, SemanticTalker
+        from testbed.perception.anchors import SparseAnchors
+        from testbed.perception.colour_detect import ColourDetector
+        from testbed.scene.fusion import Fusion
+        from testbed.sim.world import label_colour
+
+        cfg = self.cfg
+        raw = cfg.run.mode == "raw"
+        self.radio = Radio(cfg, len(self.agents), self.seeds.channel, fifo=raw)
+        labels = sorted(set(self.world.target_labels))
+        detector = ColourDetector(labels, {lb: label_colour(lb) for lb in labels},
+                                  max_range=cfg.perception.detect_range_m)
+        p = cfg.perception
+        self.anchors = SparseAnchors(p.anchor_voxel_m, p.anchor_budget, max_range=cfg.sensors.camera.max_range_m)
+        self.talkers, self.fusions = [], []
+        for a, rb in zip(self.agents, self.robots):
+            if raw:
+                talker = RawTalker(a, self.radio, cfg, self.camera.K)
+                raw_rays = ColumnRays(talker.K, rb.cam_x, rb.cam_z, cfg.sensors.camera.max_range_m,
+                                      col_stride=1, self_radius=cfg.robot.radius)
+                self.fusions.append(Fusion(a, talker, detector, raw_rays))
+            else:
+                talker = SemanticTalker(a, self.radio, cfg)
+                self.fusions.append(Fusion(a, talker))
+            self.talkers.append(talker)
 
     # ------------------------------------------------------------------ loop
 
@@ -206,7 +237,7 @@ class Episode:
                     next_cam += cam_period
                     self._camera_round(t, step, discovered_step)
                 self._act(t, step, delivered_step)
-            self._share(t)
+            self._share(t, step)
             for a in self.agents:
                 a.decide(t)
             for i, (a, rb) in enumerate(zip(self.agents, self.robots)):
@@ -234,7 +265,7 @@ class Episode:
     def _camera_round(self, t: float, step: int, discovered_step: list[int]) -> None:
         positions = self.world.target_positions()
         floor = self.carry.on_floor()
-        for a, rb in zip(self.agents, self.robots):
+        for i, (a, rb) in enumerate(zip(self.agents, self.robots)):
             if not a.alive:
                 continue
             eye, R = rb.camera_eye()
@@ -247,13 +278,33 @@ class Episode:
             # own-body pixels are dropped as by a calibrated self-mask; teammates and targets
             # are masked here in ideal mode only (realistic perception finds them itself)
             depth = np.where(frame.seg == rb.body, np.nan, frame.depth)
-            a.on_frame(depth, dets, t, targets=np.isin(frame.seg, self.target_ids),
-                       teammates=np.isin(frame.seg, self.robot_ids))
+            targets = np.isin(frame.seg, self.target_ids)
+            teammates = np.isin(frame.seg, self.robot_ids)
+            a.on_frame(depth, dets, t, targets=targets, teammates=teammates)
+            if self.radio is not None:
+                self._feed_talker(i, frame, depth, targets | teammates)
+
+    def _feed_talker(self, i: int, frame, depth: np.ndarray, movable: np.ndarray) -> None:
+        """The semantics this frame adds to robot i's next messages (or its raw frame)."""
+        from testbed.perception.edges import bev_cells_to_world, edge_bev, gt_edges
+
+        talker, a, rb = self.talkers[i], self.agents[i], self.robots[i]
+        if self.cfg.run.mode == "raw":
+            talker.on_frame(frame.rgb, frame.depth)
+            return
+        static = np.where(movable, np.nan, depth)
+        prob = gt_edges(frame.seg, frame.depth, self.camera.K).astype(np.float32)
+        p = self.cfg.perception
+        mask, origin = edge_bev(prob, static, self.camera.K, a.pose, rb.cam_x, rb.cam_z, p.edge_threshold,
+                                grid=p.edge_grid, cell=p.edge_cell_m)
+        talker.on_edges(bev_cells_to_world(mask, origin, p.edge_cell_m))
+        pts, conf = self.anchors.extract(static, self.camera.K, a.pose, rb.cam_x, rb.cam_z, stride=2)
+        talker.on_anchors(pts, conf)
 
     def _act(self, t: float, step: int, delivered_step: list[int]) -> None:
         for i, a in enumerate(self.agents):
             if a.want_pickup:
-                e = a.know.objects.entities[a.target]
+                e = a.know.objects.get(a.target)
                 k = self.carry.try_pickup(i, e.label, self.cfg.robot.reach_m)
                 a.picked_up(t) if k is not None else a.pickup_failed()
             if a.want_deliver:
@@ -264,15 +315,37 @@ class Episode:
                 else:
                     a.want_deliver = False
 
-    def _share(self, t: float) -> None:
-        """Oracle: every robot's pose, load and goal reach everyone, instantly."""
-        if self.cfg.run.mode != "oracle":
+    def _share(self, t: float, step: int) -> None:
+        """Oracle: every robot's pose, load and goal reach everyone, instantly. Semantic and
+        raw: each robot posts what its talker decides, the radio carries what fits and
+        survives, and each receiver fuses what it got."""
+        mode = self.cfg.run.mode
+        if mode == "oracle":
+            for a in self.agents:
+                if a.alive:
+                    a.know.teammates[a.id] = Teammate(tuple(a.pose[:2]), t, a.busy(), a.goal)
+        if self.radio is None:
+            for a in self.agents:
+                a.take_touched(), a.take_status_news()
             return
-        for a in self.agents:
-            if a.alive:
-                a.know.teammates[a.id] = Teammate(tuple(a.pose[:2]), t, a.busy(), a.goal)
+        for a, talker in zip(self.agents, self.talkers):
+            if not a.alive:
+                continue
+            if mode == "raw":
+                talker.step(t, step)
+            else:
+                talker.step(t)
+        positions = np.array([rb.true_pose()[:2] for rb in self.robots])
+        for receiver, sender, msg in self.radio.step(step, positions):
+            if self.agents[receiver].alive:
+                self.fusions[receiver].apply(sender, msg, t)
 
     # ------------------------------------------------------------------ scoring
+
+    def _comm_bits(self):
+        if self.radio is not None:
+            return int(self.radio.bits_sent)
+        return 0 if self.cfg.run.mode == "none" else None  # oracle shares memory, encodes nothing
 
     def _metrics(self, steps, t, distance, discovered_step, delivered_step, wall) -> dict:
         cfg = self.cfg
@@ -284,7 +357,9 @@ class Episode:
             "completed": self.carry.delivered_count == n, "steps": steps, "sim_time_s": round(t, 6),
             "targets_total": n, "targets_delivered": self.carry.delivered_count,
             "distance_m": float(distance.sum()), "distance_m_by_robot": [float(x) for x in distance],
-            "comm_bits": 0 if cfg.run.mode == "none" else None,
+            "comm_bits": self._comm_bits(),
+            "comm_bits_by_kind": self.radio.bits_by_section() if self.radio else {},
+            "packets_rejected": self.radio.rejected() if self.radio else {},
             "discovery_step": discovered_step, "delivery_step": delivered_step,
             "discovery_to_delivery_steps": float(np.median(lat)) if lat else None,
             "explored_fraction": float(np.mean([a.know.grid.explored_fraction() for a in self.agents])),

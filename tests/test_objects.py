@@ -40,4 +40,5 @@ def test_merge_received_duplicate_keeps_lower_id():
     mine, _ = t.observe("red", (2.0, 2.0, 0.1), 0.1, 0.0)
     theirs = Entity(id=3, label="red", x=2.3, y=2.0, z=0.1, theta=0.0, sigma=0.1)
     t.merge(theirs)
-    assert list(t.entities) == [3] and mine.id not in t.entities
+    assert list(t.entities) == [3] and t.get(mine_id := (5 << 16)) is t.entities[3]
+    assert mine_id not in t.entities

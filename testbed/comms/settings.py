@@ -7,6 +7,7 @@ from testbed.settings_base import Section
 
 
 class ChannelConfig(Section):
+    # holds 4 robots' raw streams (4 x 136.6 kbit) but not 6 (820 kbit), as in the paper
     bmax_bits: int = Field(700_000, ge=1, description="aggregate bits per step, all robots")
     loss: float = Field(0.0, ge=0, le=1, description="Bernoulli packet loss probability")
     loss_model: Literal["none", "bernoulli", "gilbert-elliott", "range"] = "bernoulli"
@@ -32,10 +33,11 @@ class CommsConfig(Section):
     heartbeat_s: float = Field(5.0, gt=0)
     delta_p_m: float = Field(0.3, gt=0, description="E2: object moved more than this")
     delta_theta_rad: float = Field(0.3, gt=0)
-    delta_e: float = Field(0.05, gt=0, lt=1, description="E4: changed fraction of the edge mask")
+    delta_e: float = Field(0.005, gt=0, lt=1, description="E4: fires when never-sent edge cells exceed this fraction of the mask")
     raw_payload: Literal["rgbd", "cloud"] = "rgbd"
-    raw_width: int = Field(96, ge=8)
-    raw_height: int = Field(72, ge=8)
+    # 68 x 50 RGB-D (3 + 2 bytes a pixel) is 136,000 bits: the paper's raw stream per robot and step
+    raw_width: int = Field(68, ge=8)
+    raw_height: int = Field(50, ge=8)
     raw_period_steps: int = Field(1, ge=1)
     compress: bool = True
     hmac_key: str = ""

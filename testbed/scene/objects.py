@@ -24,6 +24,12 @@ class ObjectTable:
         self.entities: dict[int, Entity] = {}
         self._next = 0
         self.gone: set[int] = set()      # entities this robot saw to be absent
+        self.alias: dict[int, int] = {}  # merged duplicate id -> the id kept
+
+    def get(self, eid: int) -> Entity | None:
+        while eid in self.alias:
+            eid = self.alias[eid]
+        return self.entities.get(eid)
 
     def _nearest(self, label: str, xyz, exclude=()) -> Entity | None:
         best, best_d = None, self.gate
@@ -62,18 +68,26 @@ class ObjectTable:
         e.sigma = max(float(np.sqrt(1.0 / (w_old + w_new))), MIN_SIGMA)
 
     def merge(self, other: Entity) -> Entity:
-        """Fuse an entity received from a teammate."""
-        mine = self.entities.get(other.id)
+        """Fuse an entity received from a teammate. The same target known under two ids
+        (found by label and gate) is kept under the lower id; the other becomes an alias."""
+        mine = self.get(other.id)
         if mine is None:
             twin = self._nearest(other.label, (other.x, other.y, other.z))
-            if twin is not None and twin.status == other.status == Status.UNASSIGNED and twin.id > other.id:
-                # the same target known under two ids: keep the lower id
+            if twin is None:
+                mine = copy.copy(other)
+                self.entities[other.id] = mine
+                return mine
+            mine = twin
+            if other.id < twin.id:
                 del self.entities[twin.id]
-                other = copy.copy(other)
-                self._fuse_position(other, (twin.x, twin.y, twin.z), twin.sigma)
-            mine = copy.copy(other)
-            self.entities[other.id] = mine
-            return mine
+                self.alias[twin.id] = other.id
+                if twin.id in self.gone:
+                    self.gone.discard(twin.id)
+                    self.gone.add(other.id)
+                mine.id = other.id
+                self.entities[other.id] = mine
+            else:
+                self.alias[other.id] = twin.id
         if other.status >= Status.CARRIED or mine.status < Status.CARRIED:
             self._fuse_position(mine, (other.x, other.y, other.z), other.sigma)
         self.set_status(mine, other.status, other.claimer, other.stamp)

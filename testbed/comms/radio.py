@@ -1,0 +1,72 @@
+"""The team's radio for one episode: encode, queue under the shared budget, put on the
+lossy channel, verify and decode at each receiver. It counts the bits that really crossed
+the channel, by message section, and records every packet for the trace."""
+from __future__ import annotations
+
+from collections import Counter
+
+import numpy as np
+
+from testbed.comms.channel import Channel
+from testbed.comms.codec import Inbox, encode, message_kind_bits
+from testbed.comms.scheduler import Scheduler
+from testbed.config import Config
+
+
+class Radio:
+    def __init__(self, cfg: Config, n_robots: int, rng: np.random.Generator, fifo: bool):
+        self.cfg = cfg
+        cc = cfg.comms
+        self.key = cc.hmac_key.encode() if cc.hmac_key else None
+        self.hmac_bytes = cc.hmac_bytes
+        self.compress = cc.compress and not fifo   # raw frames go as they are
+        self.scheduler = Scheduler.from_config(cfg.channel, n_robots, "fifo" if fifo else "priority")
+        f = cfg.faults
+        blackouts = [(f.blackout_start, f.blackout_end)] if f.blackout_start >= 0 else []
+        self.channel = Channel(cfg.channel, n_robots, rng, cfg.rates.step_s, blackouts=blackouts)
+        self.inboxes = [Inbox.from_config(cc) for _ in range(n_robots)]
+        self.seq = [0] * n_robots
+        self.bits_queued = Counter()     # by section, of what was handed to the scheduler
+        self.bits_sent = 0               # bits that crossed the channel
+        self.bits_by_kind = Counter()    # bits of fully sent messages, by section (header, edges, ...)
+
+    def next_seq(self, robot: int) -> int:
+        self.seq[robot] += 1
+        return self.seq[robot]
+
+    def post(self, robot: int, msg, events, key=None, tag=None) -> None:
+        packet = encode(msg, self.key, self.hmac_bytes, self.compress)
+        sections = message_kind_bits(msg, self.key, self.hmac_bytes, self.compress)
+        self.scheduler.enqueue(robot, packet, events, tag=(tag, sections, len(packet)), key=key)
+
+    def step(self, step: int, positions: np.ndarray) -> list[tuple[int, int, object]]:
+        """Send what fits this step; returns (receiver, sender, message) delivered now."""
+        for robot, packet in self.scheduler.schedule(step):
+            self.channel.send(step, robot, packet, positions)
+            self.bits_sent += 8 * len(packet)
+        for robot, (tag, sections, nbytes) in self.scheduler.completed:
+            for k, v in sections.items():
+                self.bits_by_kind[k] += v
+        out = []
+        for receiver, sender, data in self.channel.deliver(step):
+            msg = self.inboxes[receiver].receive(step, data)
+            if msg is not None:
+                out.append((receiver, sender, msg))
+        return out
+
+    def completed_tags(self) -> list[tuple[int, object]]:
+        return [(r, tag) for r, (tag, _s, _n) in self.scheduler.completed]
+
+    def bits_by_section(self) -> dict:
+        """Sent bits by section; 'partial' is what went out of messages still being fragmented."""
+        out = {k: int(v) for k, v in self.bits_by_kind.items() if v}
+        rest = self.bits_sent - sum(out.values())
+        if rest:
+            out["partial"] = int(rest)
+        return out
+
+    def rejected(self) -> dict:
+        total = Counter()
+        for ib in self.inboxes:
+            total.update(ib.rejected)
+        return dict(total)

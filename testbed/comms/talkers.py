@@ -1,0 +1,176 @@
+"""What each robot puts on the radio.
+
+SemanticTalker (the paper's method): object entities on E1 (new), E2 (moved), E3 (status);
+claims and statuses at once; the structural layer on E4: the bird's-eye edge mask of what the
+robot saw since its last structural update plus the anchors in voxels it never sent. E4's
+d(E_t, E_sent) is the fraction of the mask's cells that are set now and were never sent; it
+fires above comms.delta_e. A heartbeat goes out when nothing else did for heartbeat_s.
+
+RawTalker (the baseline): the latest RGB-D frame every raw_period_steps, first in first out;
+statuses and claims wait in the same queue. No events, no priority."""
+from __future__ import annotations
+
+import math
+
+import cv2
+import numpy as np
+
+from testbed.comms.events import EventTrigger
+from testbed.comms.messages import (Anchors, EdgeMask, Header, Heartbeat, RawPayload, SemanticUpdate,
+                                    StatusChange)
+from testbed.comms.codec import anchor_layout
+from testbed.comms.radio import Radio
+from testbed.sensors.camera_model import Intrinsics
+
+MAX_OBJECTS = 20   # the paper's K
+
+
+def header(agent, radio: Radio, t: float) -> Header:
+    x, y, th = agent.pose
+    return Header(agent.id, radio.next_seq(agent.id), t, x, y, th, agent.pose_cov())
+
+
+def status_message(agent, radio: Radio, eid: int, t: float) -> StatusChange:
+    e = agent.know.objects.get(eid)
+    return StatusChange(header(agent, radio, t), e.id, e.status, e.claimer, t, e.x, e.y, e.z, e.label)
+
+
+class SemanticTalker:
+    def __init__(self, agent, radio: Radio, cfg):
+        self.agent, self.radio, self.cfg = agent, radio, cfg
+        self.trigger = EventTrigger(cfg.comms)
+        p = cfg.perception
+        self.cell = p.edge_cell_m
+        self.grid = p.edge_grid
+        self.pending_cells: set[tuple[int, int]] = set()   # edge cells seen, not yet sent
+        self.sent_cells: set[tuple[int, int]] = set()
+        self.pending_anchors: dict[tuple[int, int, int], tuple] = {}
+        self.sent_voxels: set[tuple[int, int, int]] = set()
+        self.in_flight: dict[int, tuple[set, set]] = {}      # tag -> (cells, voxels)
+        self._tag = 0
+        self._seen_drops = 0
+        self.last_post_t = -math.inf
+        self.xy_bits, self.z_bits, self.conf_bits = anchor_layout(p.anchor_bits)
+
+    # ------------------------------------------------------------------ inputs
+
+    def on_edges(self, cells_xy: np.ndarray) -> None:
+        keys = {(int(a), int(b)) for a, b in np.floor(cells_xy / self.cell).astype(np.int64)}
+        self.pending_cells |= keys - self.sent_cells
+
+    def on_anchors(self, points: np.ndarray, conf: np.ndarray) -> None:
+        vox = np.floor(points / self.cfg.perception.anchor_voxel_m).astype(np.int64)
+        for k, p, c in zip(map(tuple, vox), points, conf):
+            if k not in self.sent_voxels and (k not in self.pending_anchors or c > self.pending_anchors[k][1]):
+                self.pending_anchors[k] = (p, float(c))
+
+    def heard(self, entities) -> None:
+        """Entities learned from teammates count as known to the team: no echo."""
+        self.trigger.mark_sent(self.last_post_t if self.last_post_t > -math.inf else 0.0, entities)
+
+    # ------------------------------------------------------------------ one step
+
+    def step(self, t: float) -> None:
+        a, radio = self.agent, self.radio
+        posted = False
+        for eid in a.take_status_news():
+            radio.post(a.id, status_message(a, radio, eid, t), "status")
+            e = a.know.objects.get(eid)
+            self.trigger.mark_sent(t, [e])
+            posted = True
+        mine = [e for e in (a.know.objects.get(i) for i in a.take_touched()) if e is not None]
+        fired = self.trigger.check(t, mine)
+        ids = self.trigger.changed()
+        if ids:
+            objs = [e for e in mine if e.id in ids][:MAX_OBJECTS]
+            events = sorted(fired & {"E1", "E2", "E3"})
+            radio.post(a.id, SemanticUpdate(header(a, radio, t), objects=objs), events)
+            self.trigger.mark_sent(t, objs)
+            posted = True
+        self._completed()
+        if self.structure_change() > self.cfg.comms.delta_e:
+            self._post_structure(t)
+            posted = True
+        if posted:
+            self.last_post_t = t
+        elif t - self.last_post_t >= self.cfg.comms.heartbeat_s - 1e-9:
+            radio.post(a.id, Heartbeat(header(a, radio, t), a.busy(), a.target if a.target is not None else -1,
+                                       a.goal), "HB")
+            self.last_post_t = t
+
+    def structure_change(self) -> float:
+        """d(E_t, E_sent): never-sent set cells as a fraction of the mask's cells."""
+        return len(self.pending_cells) / float(self.grid * self.grid)
+
+    def _post_structure(self, t: float) -> None:
+        a = self.agent
+        half = self.grid * self.cell / 2
+        snap = self.cell * 8
+        ox = math.floor((a.pose[0] - half) / snap) * snap
+        oy = math.floor((a.pose[1] - half) / snap) * snap
+        i0, j0 = int(round(ox / self.cell)), int(round(oy / self.cell))
+        mask = np.zeros((self.grid, self.grid), bool)
+        cells = {c for c in self.pending_cells if 0 <= c[0] - i0 < self.grid and 0 <= c[1] - j0 < self.grid}
+        if cells:
+            ij = np.array(sorted(cells)) - (i0, j0)
+            mask[ij[:, 1], ij[:, 0]] = True      # rows are y, columns are x
+        budget = self.cfg.perception.anchor_budget
+        items = sorted(self.pending_anchors.items(), key=lambda kv: (-kv[1][1], kv[0]))[:budget]
+        anchors = None
+        if items:
+            pts = np.array([v[0] for _, v in items])
+            conf = np.array([v[1] for _, v in items])
+            anchors = Anchors(pts, conf, self.cfg.comms.anchor_step_m, self.xy_bits, self.z_bits, self.conf_bits)
+        # mask[r, c] is the cell centred at (ox + (c + 0.5) cell, oy + (r + 0.5) cell)
+        msg = SemanticUpdate(header(a, self.radio, t), edges=EdgeMask(mask, self.cell, ox, oy, 0.0), anchors=anchors)
+        self._tag += 1
+        self.in_flight[self._tag] = (cells, {k for k, _ in items})
+        self.radio.post(a.id, msg, "E4", key="E4", tag=self._tag)
+        # cells outside this mask's window stay pending for a later update around them
+        self.pending_cells -= cells
+        for k, _ in items:
+            self.pending_anchors.pop(k, None)
+
+    def _completed(self) -> None:
+        """Structural updates that went out become sent; superseded ones return to pending."""
+        done = {tag for r, tag in self.radio.completed_tags() if r == self.agent.id}
+        for tag in list(self.in_flight):
+            cells, voxels = self.in_flight[tag]
+            if tag in done:
+                self.sent_cells |= cells
+                self.sent_voxels |= voxels
+                del self.in_flight[tag]
+        for r, (tag, _s, _n), why in self.radio.scheduler.dropped[self._seen_drops:]:
+            if r == self.agent.id and tag in self.in_flight:
+                cells, _ = self.in_flight.pop(tag)
+                self.pending_cells |= cells - self.sent_cells
+        self._seen_drops = len(self.radio.scheduler.dropped)
+
+
+class RawTalker:
+    def __init__(self, agent, radio: Radio, cfg, K: Intrinsics):
+        self.agent, self.radio, self.cfg = agent, radio, cfg
+        cc = cfg.comms
+        self.size = (cc.raw_width, cc.raw_height)
+        self.K = K.scaled(cc.raw_width, cc.raw_height)
+        self.latest = None
+
+    def on_frame(self, rgb: np.ndarray, depth: np.ndarray) -> None:
+        self.latest = (rgb, depth)
+
+    def heard(self, entities) -> None:
+        pass
+
+    def step(self, t: float, step: int) -> None:
+        a, radio = self.agent, self.radio
+        for eid in a.take_status_news():
+            radio.post(a.id, status_message(a, radio, eid, t), "status")
+        a.take_touched()
+        if self.latest is None or step % self.cfg.comms.raw_period_steps:
+            return
+        rgb, depth = self.latest
+        small_rgb = cv2.resize(rgb, self.size, interpolation=cv2.INTER_AREA)
+        d = cv2.resize(np.nan_to_num(depth, nan=0.0), self.size, interpolation=cv2.INTER_NEAREST)
+        depth_mm = np.clip(np.round(d * 1000.0), 0, 65535).astype(np.uint16)
+        radio.post(a.id, RawPayload(header(a, radio, t), small_rgb, depth_mm, self.K.fx, self.K.fy,
+                                    self.K.cx, self.K.cy), "raw")
