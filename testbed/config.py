@@ -77,7 +77,7 @@ class Pose2D(Section):
 
 
 class RatesConfig(Section):
-    physics_hz: float = Field(240.0, ge=10)
+    physics_hz: float = Field(120.0, ge=10)
     control_hz: float = Field(10.0, gt=0)
     step_s: float = Field(1.0, gt=0, description="decision and communication step")
 

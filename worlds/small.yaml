@@ -9,5 +9,5 @@ world:
   pillars: 2
   pallets: 0
   targets: {count: 3, labels: [red, green, blue], size: 0.25, clearance: 0.6}
-rates: {physics_hz: 240, control_hz: 10, step_s: 1.0}
+rates: {physics_hz: 120, control_hz: 10, step_s: 1.0}
 run: {robots: 2, max_steps: 400}

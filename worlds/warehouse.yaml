@@ -11,5 +11,5 @@ world:
   pillars: 6
   pallets: 5
   targets: {count: 12, labels: [red, green, blue], size: 0.25, clearance: 0.6}
-rates: {physics_hz: 240, control_hz: 10, step_s: 1.0}
+rates: {physics_hz: 120, control_hz: 10, step_s: 1.0}
 run: {robots: 4, max_steps: 1500}

@@ -1,4 +1,6 @@
 """Configuration of the EKF and the KISS-ICP front end."""
+from typing import Literal
+
 from pydantic import Field
 
 from testbed.settings_base import Section
@@ -16,3 +18,20 @@ class EstimationConfig(Section):
     icp_sigma_xy: float = Field(0.05, gt=0)
     icp_sigma_theta: float = Field(0.02, gt=0)
     degeneracy_ratio: float = Field(0.05, gt=0, description="min/max eigenvalue ratio of the point spread")
+    icp_update: Literal["relative", "absolute"] = Field(
+        "relative", description="EKF update with the ICP increment between frames (relative, "
+        "stochastic cloning) or with the absolute ICP pose")
+    icp_rel_sigma_xy: float = Field(0.02, gt=0, description="std of one ICP increment [m]")
+    icp_rel_sigma_theta: float = Field(0.007, gt=0, description="std of one ICP increment [rad]")
+    icp_odom_gate_k: float = Field(4.0, gt=0, description="reject ICP increments further than "
+                                   "this many sigmas (odometry + ICP) from the odometry increment")
+    icp_planar: bool = Field(True, description="project each ICP pose to SE2 (x, y, yaw)")
+    icp_initial_threshold_m: float = Field(0.5, gt=0, description="KISS-ICP adaptive threshold start")
+    icp_min_motion_m: float = Field(0.05, ge=0, description="KISS-ICP min motion to adapt the threshold")
+    icp_max_points_per_voxel: int = Field(20, ge=1)
+    icp_max_iterations: int = Field(500, ge=1, description="KISS-ICP Gauss-Newton iterations cap")
+    heading_bias_std: float = Field(0.02, ge=0, description="prior std of the odometry heading "
+                                    "bias state [rad/m] (wheel-radius mismatch); 0: no bias state")
+    heading_bias_walk: float = Field(0.001, ge=0, description="random walk of that bias [rad/m/sqrt(m)]")
+    normal_neighbours: int = Field(8, ge=3, description="neighbours for the 2D normals of the "
+                                   "degeneracy test")
