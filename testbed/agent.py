@@ -221,6 +221,8 @@ class Agent:
             if goal is not None:
                 goal_cell = (int(goal[0] / grid.cell), int(goal[1] / grid.cell))
         path = cm.path_to(goal_cell) if goal_cell is not None else None
+        if path is None and self.state in ("fetch", "carry"):
+            grid.forget()   # the map may hold stale obstacles: loosen it for the next plan
         if path is None and self.state == "fetch":
             self.events.append(f"unreachable:{self.target}")
             self.unreachable += 1

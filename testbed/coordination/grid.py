@@ -69,6 +69,13 @@ class OccupancyGrid:
         np.clip(self.logodds, L_MIN, L_MAX, out=self.logodds)
         self.version += 1
 
+    def forget(self, factor: float = 0.5) -> None:
+        """Weaken every occupied cell (not the known boundary): stale obstacles, such as a
+        teammate that has moved on, stop blocking plans; real ones come back when seen."""
+        inner = self.logodds[1:-1, 1:-1]
+        np.multiply(inner, factor, out=inner, where=inner > 0)
+        self.version += 1
+
     def merge_max(self, other: "OccupancyGrid") -> None:
         """Conservative fusion of another grid of the same shape (oracle sharing)."""
         self.logodds = np.where(np.abs(other.logodds) > np.abs(self.logodds), other.logodds, self.logodds)

@@ -9,7 +9,8 @@ import numpy as np
 
 from testbed.sensors.camera_model import Intrinsics, pixel_grid
 
-FLOOR_Z = 0.06        # points below this height are floor
+FLOOR_Z = 0.06        # points below this height are floor ...
+FLOOR_SLOPE = 0.015   # ... plus this much per metre of range: the base pitches a little (~0.4 deg)
 OBSTACLE_TOP_Z = 1.8  # points above this height cannot block the robot
 
 
@@ -42,8 +43,9 @@ class ColumnRays:
         horiz = np.where(valid, d * np.sqrt(1.0 + self.xn ** 2), np.nan)  # horizontal range
         if self.self_radius > 0:
             valid &= np.hypot(self.cam_x + d, self.xn * d) > self.self_radius
-        obstacle = valid & (z_robot > FLOOR_Z) & (z_robot < OBSTACLE_TOP_Z) & (horiz <= self.max_range)
-        floor = valid & (z_robot <= FLOOR_Z) & (horiz <= self.max_range)
+        floor_top = FLOOR_Z + FLOOR_SLOPE * np.nan_to_num(horiz)
+        obstacle = valid & (z_robot > floor_top) & (z_robot < OBSTACLE_TOP_Z) & (horiz <= self.max_range)
+        floor = valid & (z_robot <= floor_top) & (horiz <= self.max_range)
         r_obs = np.where(obstacle, horiz, np.inf).min(axis=0)
         r_floor = np.where(floor, horiz, 0.0).max(axis=0)
         hit = np.isfinite(r_obs)
