@@ -9,7 +9,7 @@ setup(
     packages=find_packages(include=["testbed", "testbed.*"]) + list(MAPPED),
     package_dir=MAPPED,
     package_data={
-        "testbed": ["data/*", "data/**/*"],
+        "testbed": ["data/*", "data/**/*", "experiments/presets/*.yaml"],
         "testbed.urdf": ["*.urdf"],
         "testbed.worlds": ["*.yaml"],
     },

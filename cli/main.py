@@ -127,6 +127,59 @@ def run(world, mode, robots, seed, max_steps, perception, overrides, config_file
         print_summary(metrics, out)
 
 
+def print_sweep(summary: dict) -> None:
+    click.echo(f"  runs {summary['runs']}: {summary['ok']} finished, {summary['failed']} failed, "
+               f"{summary['skipped']} already done before")
+    click.echo(f"  results  {summary['out'] / 'results.parquet'}")
+    for r in summary["rows"]:
+        if r["status"] == "failed":
+            click.echo(f"  failed   {r['id']}: {r['error']}", err=True)
+
+
+@cli.command()
+@click.argument("spec", required=False, type=click.Path())
+@click.option("--preset", default=None, help="a shipped sweep instead of SPEC: pose-noise, team-size, bandwidth, loss, paper")
+@click.option("--out", type=click.Path(), default=None, help="sweep folder (default sweeps/<name>)")
+@click.option("--workers", type=click.IntRange(min=1), default=None, help="parallel runs (local default 1; ray: all CPUs)")
+@click.option("--executor", type=click.Choice(["local", "ray"]), default="local")
+@click.option("--address", default=None, help="Ray cluster address (default: start a local Ray)")
+@click.option("--seeds", type=click.IntRange(min=1), default=None, help="use seeds 0..N-1 instead of the spec's")
+def sweep(spec, preset, out, workers, executor, address, seeds):
+    """Run a parameter sweep from a SPEC YAML or a --preset; rerun to resume."""
+    from testbed.experiments import sweep as sw
+
+    if (spec is None) == (preset is None):
+        raise UserError("give a sweep SPEC file or --preset NAME (one of them)")
+    s = sw.with_seeds(sw.preset(preset) if preset else sw.load_spec(spec), seeds)
+    summary = sw.run_sweep(s, Path(out or f"sweeps/{s.name}"), workers=workers, executor=executor, address=address)
+    print_sweep(summary)
+    if summary["failed"]:
+        fail(f"{summary['failed']} of {summary['runs']} runs failed (status=failed in results.parquet)", 1)
+
+
+@cli.command()
+@click.argument("dirs", nargs=-1, required=True, type=click.Path(exists=True, file_okay=False))
+@click.option("--out", type=click.Path(), default=None, help="report folder (default DIR/report of the first DIR)")
+def report(dirs, out):
+    """Write an HTML report of run and sweep folders."""
+    from testbed.report.html import build
+
+    click.echo(build(list(dirs), Path(out or Path(dirs[0]) / "report")))
+
+
+@cli.command()
+@click.option("--out", type=click.Path(), default="sweeps/paper", show_default=True)
+@click.option("--workers", type=click.IntRange(min=1), default=None, help="parallel runs")
+@click.option("--seeds", type=click.IntRange(min=1), default=None, help="seeds 0..N-1 (default 0, 1, 2)")
+def reproduce(out, workers, seeds):
+    """Run the paper's comparison (warehouse, 4 and 6 robots, semantic vs raw) and report it."""
+    from testbed.experiments.reproduce import reproduce as run_paper
+
+    summary, page, table = run_paper(out, workers=workers, seeds=seeds)
+    print_sweep(summary)
+    click.echo(f"  report   {page}\n\n{table}")
+
+
 def main(argv=None):
     try:
         cli.main(args=argv, prog_name="testbed", standalone_mode=False)

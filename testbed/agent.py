@@ -135,6 +135,7 @@ class Agent:
 
     def _drop_task(self) -> None:
         self.state, self.target, self.goal, self.path, self.misses = "explore", None, None, None, 0
+        self.want_pickup = self.want_deliver = False
 
     def decide(self, t: float) -> None:
         """Once per step: claims, goal choice, and replanning when due."""

@@ -130,6 +130,7 @@ class RobotSpec(Section):
     max_speed: float = Field(1.0, gt=0, description="m/s")
     max_omega: float = Field(2.0, gt=0, description="rad/s")
     max_accel: float = Field(2.0, gt=0, description="m/s^2")
+    max_alpha: float = Field(4.0, gt=0, description="rad/s^2")
     wheel_force: float = Field(40.0, gt=0, description="max motor force/torque")
     radius: float = Field(0.3, gt=0, description="footprint radius for planning [m]")
     camera_link: str = "camera_link"

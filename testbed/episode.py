@@ -12,7 +12,7 @@ import pybullet as p
 from testbed.agent import Agent, Knowledge, Teammate
 from testbed.config import Config
 from testbed.coordination.grid import OccupancyGrid
-from testbed.perception.detection import Detection, ideal_detections
+from testbed.perception.detection import Detection
 from testbed.perception.mapping import ColumnRays
 from testbed.robot.diffdrive import DiffDriveRobot
 from testbed.scene.objects import ObjectTable
@@ -21,6 +21,8 @@ from testbed.sim import layout as layout_mod
 from testbed.sim.world import SimWorld
 from testbed.trace import Trace
 from testbed.types import Status
+
+DISCOVERY_GATE_M = 1.5   # scoring: a realistic detection this close to a true target found it
 
 
 @dataclass
@@ -146,9 +148,13 @@ class Episode:
         self.camera = RgbdCamera(cfg.sensors.camera, self.world.client)
         self.carry = Carry(self.world, self.robots, cfg.world.targets.size)
         self.agents = self._make_agents()
-        self._make_radio()
         self.target_ids = np.array(self.world.target_ids)
         self.robot_ids = np.array([rb.body for rb in self.robots])
+        self.detector = self._make_detector()
+        self._make_radio()
+        self.sensing = self._make_sensing()
+        for a, rb in zip(self.agents, self.robots):
+            a.pose = rb.true_pose()   # every robot knows where it starts
         self.trace = Trace()
 
     # ------------------------------------------------------------------ setup
@@ -160,8 +166,6 @@ class Episode:
     def _make_agents(self) -> list[Agent]:
         cfg = self.cfg
         mode = cfg.run.mode
-        if cfg.perception.mode != "ideal":
-            raise NotImplementedError("realistic perception is not available yet: use --perception ideal")
         shared = self._new_knowledge(0) if mode == "oracle" else None
         agents = []
         for i, robot in enumerate(self.robots):
@@ -169,6 +173,25 @@ class Episode:
                               self_radius=cfg.robot.radius)
             agents.append(Agent(i, cfg, shared or self._new_knowledge(i), rays, self.layout.depot))
         return agents
+
+    def _make_detector(self):
+        """The colour detector realistic robots (and raw receivers) use; never the mask."""
+        if self.cfg.perception.mode == "ideal" and self.cfg.run.mode != "raw":
+            return None
+        from testbed.perception.colour_detect import ColourDetector
+        from testbed.sim.world import label_colour
+
+        labels = sorted(set(self.world.target_labels))
+        return ColourDetector(labels, {lb: label_colour(lb) for lb in labels},
+                              max_range=self.cfg.perception.detect_range_m)
+
+    def _make_sensing(self) -> list:
+        from testbed.sensing import IdealSensing, RealisticSensing
+
+        if self.cfg.perception.mode == "ideal":
+            return [IdealSensing(rb, self) for rb in self.robots]
+        return [RealisticSensing(rb, self, i, rng, self.detector)
+                for i, (rb, rng) in enumerate(zip(self.robots, self.seeds.robots))]
 
     def _make_radio(self) -> None:
         """Semantic and raw modes talk over the radio; oracle and none do not."""
@@ -178,16 +201,11 @@ class Episode:
         from testbed.comms.radio import Radio
         from testbed.comms.talkers import RawTalker, SemanticTalker
         from testbed.perception.anchors import SparseAnchors
-        from testbed.perception.colour_detect import ColourDetector
         from testbed.scene.fusion import Fusion
-        from testbed.sim.world import label_colour
 
         cfg = self.cfg
         raw = cfg.run.mode == "raw"
         self.radio = Radio(cfg, len(self.agents), self.seeds.channel, fifo=raw)
-        labels = sorted(set(self.world.target_labels))
-        detector = ColourDetector(labels, {lb: label_colour(lb) for lb in labels},
-                                  max_range=cfg.perception.detect_range_m)
         p = cfg.perception
         self.anchors = SparseAnchors(p.anchor_voxel_m, p.anchor_budget, max_range=cfg.sensors.camera.max_range_m)
         self.talkers, self.fusions = [], []
@@ -196,7 +214,7 @@ class Episode:
                 talker = RawTalker(a, self.radio, cfg, self.camera.K)
                 raw_rays = ColumnRays(talker.K, rb.cam_x, rb.cam_z, cfg.sensors.camera.max_range_m,
                                       col_stride=1, self_radius=cfg.robot.radius)
-                self.fusions.append(Fusion(a, talker, detector, raw_rays))
+                self.fusions.append(Fusion(a, talker, self.detector, raw_rays))
             else:
                 talker = SemanticTalker(a, self.radio, cfg)
                 self.fusions.append(Fusion(a, talker))
@@ -210,6 +228,7 @@ class Episode:
         ticks = max(int(round(r.step_s * r.control_hz)), 1)
         dt = r.step_s / ticks
         substeps = max(int(round(r.physics_hz * dt)), 1)
+        dt_physics = dt / substeps
         cam_period = 1.0 / cfg.sensors.camera.rate_hz
         n_targets = len(self.world.target_ids)
         discovered_step = [-1] * n_targets
@@ -225,11 +244,14 @@ class Episode:
         for step in range(1, cfg.run.max_steps + 1):
             for _ in range(ticks):
                 for a, rb in zip(self.agents, self.robots):
-                    a.pose = rb.true_pose()
-                    v, w = a.control(t, dt)
-                    rb.command(v, w, dt)
-                self.world.step(substeps)
+                    rb.command(*a.control(t, dt))
+                for _ in range(substeps):
+                    for rb in self.robots:
+                        rb.actuate(dt_physics)
+                    self.world.step(1)
                 t += dt
+                for a, sense in zip(self.agents, self.sensing):
+                    a.pose, a.cov = sense.control_tick(dt)
                 xy = np.array([rb.true_pose()[:2] for rb in self.robots])
                 distance += np.hypot(*(xy - prev_xy).T)
                 prev_xy = xy
@@ -263,36 +285,39 @@ class Episode:
                              [np.array(pth) for pth in true_paths], [np.array(pth) for pth in est_paths])
 
     def _camera_round(self, t: float, step: int, discovered_step: list[int]) -> None:
-        positions = self.world.target_positions()
-        floor = self.carry.on_floor()
-        for i, (a, rb) in enumerate(zip(self.agents, self.robots)):
+        for i, (a, rb, sense) in enumerate(zip(self.agents, self.robots, self.sensing)):
             if not a.alive:
                 continue
             eye, R = rb.camera_eye()
             frame = self.camera.render(eye, R, t)
-            dets = ideal_detections(frame.seg, self.world.target_ids, self.world.target_labels,
-                                    positions, floor, eye, self.cfg.perception.detect_range_m)
-            for d in dets:
-                if d.truth >= 0 and discovered_step[d.truth] < 0:
-                    discovered_step[d.truth] = step
-            # own-body pixels are dropped as by a calibrated self-mask; teammates and targets
-            # are masked here in ideal mode only (realistic perception finds them itself)
-            depth = np.where(frame.seg == rb.body, np.nan, frame.depth)
-            targets = np.isin(frame.seg, self.target_ids)
-            teammates = np.isin(frame.seg, self.robot_ids)
-            a.on_frame(depth, dets, t, targets=targets, teammates=teammates)
+            seen = sense.camera(frame, eye, a)
+            self._score_discovery(seen.detections, step, discovered_step)
+            a.on_frame(seen.depth, seen.detections, t, targets=seen.targets, teammates=seen.teammates)
             if self.radio is not None:
-                self._feed_talker(i, frame, depth, targets | teammates)
+                self._feed_talker(i, frame, seen)
 
-    def _feed_talker(self, i: int, frame, depth: np.ndarray, movable: np.ndarray) -> None:
+    def _score_discovery(self, dets: list[Detection], step: int, discovered_step: list[int]) -> None:
+        """Ground truth, for scoring only: which true target each detection found."""
+        truth = self.world.target_positions()
+        for d in dets:
+            k = d.truth
+            if k < 0:
+                gap = np.hypot(truth[:, 0] - d.xyz[0], truth[:, 1] - d.xyz[1])
+                same = np.array([lb == d.label for lb in self.world.target_labels])
+                gap[~same] = np.inf
+                k = int(np.argmin(gap)) if gap.size and gap.min() < DISCOVERY_GATE_M else -1
+            if k >= 0 and discovered_step[k] < 0:
+                discovered_step[k] = step
+
+    def _feed_talker(self, i: int, frame, seen) -> None:
         """The semantics this frame adds to robot i's next messages (or its raw frame)."""
         from testbed.perception.edges import bev_cells_to_world, edge_bev, gt_edges
 
         talker, a, rb = self.talkers[i], self.agents[i], self.robots[i]
         if self.cfg.run.mode == "raw":
-            talker.on_frame(frame.rgb, frame.depth)
+            talker.on_frame(seen.rgb, seen.depth)
             return
-        static = np.where(movable, np.nan, depth)
+        static = np.where(seen.targets | seen.teammates, np.nan, seen.depth)
         prob = gt_edges(frame.seg, frame.depth, self.camera.K).astype(np.float32)
         p = self.cfg.perception
         mask, origin = edge_bev(prob, static, self.camera.K, a.pose, rb.cam_x, rb.cam_z, p.edge_threshold,
@@ -342,6 +367,17 @@ class Episode:
 
     # ------------------------------------------------------------------ scoring
 
+    def _ate_metrics(self) -> dict:
+        per = [s.ate() for s in self.sensing]
+        if not per or not per[0]:
+            return {}
+        out = {}
+        for k in ("ekf", "odom", "icp"):
+            vals = [p[k] for p in per]
+            out[f"ate_{k}_m"] = float(np.sqrt(np.mean(np.square(vals))))
+            out[f"ate_{k}_m_by_robot"] = vals
+        return out
+
     def _comm_bits(self):
         if self.radio is not None:
             return int(self.radio.bits_sent)
@@ -363,5 +399,6 @@ class Episode:
             "discovery_step": discovered_step, "delivery_step": delivered_step,
             "discovery_to_delivery_steps": float(np.median(lat)) if lat else None,
             "explored_fraction": float(np.mean([a.know.grid.explored_fraction() for a in self.agents])),
+            **self._ate_metrics(),
             "wall_s": wall,
         }

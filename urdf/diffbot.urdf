@@ -12,7 +12,7 @@
   <link name="left_wheel">
     <inertial><origin xyz="0 0 0"/><mass value="0.5"/><inertia ixx="0.00087" iyy="0.00087" izz="0.00160" ixy="0" ixz="0" iyz="0"/></inertial>
     <visual><origin rpy="1.5708 0 0"/><geometry><cylinder radius="0.08" length="0.04"/></geometry><material name="black"/></visual>
-    <collision><origin rpy="1.5708 0 0"/><geometry><cylinder radius="0.08" length="0.04"/></geometry></collision>
+    <collision><geometry><sphere radius="0.08"/></geometry></collision>
   </link>
   <joint name="left_wheel_joint" type="continuous">
     <parent link="base_link"/><child link="left_wheel"/>
@@ -22,7 +22,7 @@
   <link name="right_wheel">
     <inertial><origin xyz="0 0 0"/><mass value="0.5"/><inertia ixx="0.00087" iyy="0.00087" izz="0.00160" ixy="0" ixz="0" iyz="0"/></inertial>
     <visual><origin rpy="1.5708 0 0"/><geometry><cylinder radius="0.08" length="0.04"/></geometry><material name="black"/></visual>
-    <collision><origin rpy="1.5708 0 0"/><geometry><cylinder radius="0.08" length="0.04"/></geometry></collision>
+    <collision><geometry><sphere radius="0.08"/></geometry></collision>
   </link>
   <joint name="right_wheel_joint" type="continuous">
     <parent link="base_link"/><child link="right_wheel"/>

@@ -6,6 +6,8 @@ import math
 
 import numpy as np
 
+MAX_LATERAL_ACCEL = 0.6   # m/s^2
+
 
 def wrap(a: float) -> float:
     return (a + math.pi) % (2 * math.pi) - math.pi
@@ -28,4 +30,6 @@ def pure_pursuit(pose, path: np.ndarray, lookahead: float, max_v: float, max_w: 
     v = max_v * max(math.cos(alpha), 0.0) * min(1.0, last / 0.8 + 0.2)
     L = max(math.hypot(tx - x, ty - y), 1e-3)
     w = float(np.clip(2.0 * v * math.sin(alpha) / L + 1.2 * alpha, -max_w, max_w))
+    # slow down in curves: the lateral acceleration v * w makes the wheels slip sideways
+    v = min(v, MAX_LATERAL_ACCEL / max(abs(w), 1e-6))
     return v, w, False

@@ -17,21 +17,34 @@ class EstimationConfig(Section):
     gate_chi2: float = Field(11.34, gt=0, description="Mahalanobis gate, chi2 3 dof 99%")
     icp_sigma_xy: float = Field(0.05, gt=0)
     icp_sigma_theta: float = Field(0.02, gt=0)
-    degeneracy_ratio: float = Field(0.05, gt=0, description="min/max eigenvalue ratio of the point spread")
+    degeneracy_ratio: float = Field(
+        0.05, gt=0, description="below this min/max eigenvalue ratio of the horizontal normal "
+        "scatter (point-to-plane information on x, y) a frame is degenerate")
     icp_update: Literal["relative", "absolute"] = Field(
         "relative", description="EKF update with the ICP increment between frames (relative, "
         "stochastic cloning) or with the absolute ICP pose")
     icp_rel_sigma_xy: float = Field(0.02, gt=0, description="std of one ICP increment [m]")
     icp_rel_sigma_theta: float = Field(0.007, gt=0, description="std of one ICP increment [rad]")
-    icp_odom_gate_k: float = Field(4.0, gt=0, description="reject ICP increments further than "
-                                   "this many sigmas (odometry + ICP) from the odometry increment")
+    icp_odom_gate_k: float = Field(
+        4.0, gt=0, description="reject ICP increments more than this many sigmas "
+        "(odometry + ICP) from the odometry increment")
     icp_planar: bool = Field(True, description="project each ICP pose to SE2 (x, y, yaw)")
-    icp_initial_threshold_m: float = Field(0.5, gt=0, description="KISS-ICP adaptive threshold start")
-    icp_min_motion_m: float = Field(0.05, ge=0, description="KISS-ICP min motion to adapt the threshold")
-    icp_max_points_per_voxel: int = Field(20, ge=1)
-    icp_max_iterations: int = Field(500, ge=1, description="KISS-ICP Gauss-Newton iterations cap")
-    heading_bias_std: float = Field(0.02, ge=0, description="prior std of the odometry heading "
-                                    "bias state [rad/m] (wheel-radius mismatch); 0: no bias state")
-    heading_bias_walk: float = Field(0.001, ge=0, description="random walk of that bias [rad/m/sqrt(m)]")
+    icp_initial_threshold_m: float = Field(0.5, gt=0,
+                                           description="KISS-ICP adaptive threshold start")
+    icp_min_motion_m: float = Field(0.05, ge=0,
+                                    description="KISS-ICP min motion to adapt the threshold")
+    icp_max_points_per_voxel: int = Field(10, ge=1,
+                                          description="KISS-ICP map density (kiss default 20)")
+    icp_max_iterations: int = Field(50, ge=1,
+                                    description="KISS-ICP iterations cap (kiss default 500)")
+    heading_bias_std: float = Field(
+        0.0, ge=0, description="prior std of an odometry heading-bias state [rad/m] "
+        "(wheel-radius mismatch, ~0.02); 0: no such state. Off by default: it also absorbs "
+        "ICP's own rotation bias")
+    heading_bias_walk: float = Field(0.001, ge=0,
+                                     description="random walk of that bias [rad/m/sqrt(m)]")
+    odom_cov_inflation: float = Field(
+        1.0, gt=0, description="multiplies the odometry covariance (its systematic part is "
+        "correlated over ticks)")
     normal_neighbours: int = Field(8, ge=3, description="neighbours for the 2D normals of the "
                                    "degeneracy test")

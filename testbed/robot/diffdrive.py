@@ -12,6 +12,8 @@ from testbed.config import ConfigError, Pose2D, RobotSpec
 from testbed.sim.quiet import quiet_stdout
 from testbed.sim.world import yaw_of
 
+WHEEL_FRICTION = 2.0   # rubber on concrete is about 1; 2 keeps traction under the acceleration limits
+
 
 class DiffDriveRobot:
     def __init__(self, spec: RobotSpec, client: int, start: Pose2D):
@@ -41,24 +43,32 @@ class DiffDriveRobot:
             if j not in self.wheels and p.getJointInfo(self.body, j, physicsClientId=c)[2] != p.JOINT_FIXED:
                 p.setJointMotorControl2(self.body, j, p.VELOCITY_CONTROL, force=0, physicsClientId=c)
         for j in self.wheels:
-            p.changeDynamics(self.body, j, lateralFriction=1.0, physicsClientId=c)
+            p.changeDynamics(self.body, j, lateralFriction=WHEEL_FRICTION, physicsClientId=c)
         for j in range(-1, p.getNumJoints(self.body, physicsClientId=c)):
             if j not in self.wheels:
                 p.changeDynamics(self.body, j, lateralFriction=0.0, physicsClientId=c)
-        self.v_cmd = 0.0
-        self.w_cmd = 0.0
+        self.v_cmd = self.w_cmd = 0.0        # what the wheels do now
+        self.v_target = self.w_target = 0.0  # what the controller asked for
         self.cam_x, self.cam_z = self._camera_mount()
 
     # ------------------------------------------------------------------ command
 
-    def command(self, v: float, w: float, dt: float) -> None:
-        """Set forward speed v [m/s] and turn rate w [rad/s], limited by the spec."""
+    def command(self, v: float, w: float, dt: float | None = None) -> None:
+        """Ask for forward speed v [m/s] and turn rate w [rad/s], limited by the spec.
+        With dt, also actuate once for dt (callers that do not actuate every physics step)."""
         s = self.spec
-        v = float(np.clip(v, -s.max_speed, s.max_speed))
-        w = float(np.clip(w, -s.max_omega, s.max_omega))
-        dv = s.max_accel * dt
-        self.v_cmd = float(np.clip(v, self.v_cmd - dv, self.v_cmd + dv))
-        self.w_cmd = w
+        self.v_target = float(np.clip(v, -s.max_speed, s.max_speed))
+        self.w_target = float(np.clip(w, -s.max_omega, s.max_omega))
+        if dt is not None:
+            self.actuate(dt)
+
+    def actuate(self, dt: float) -> None:
+        """Every physics step: ramp towards the target within the acceleration limits (a
+        jump in wheel speed would make the wheels slip) and set the wheel joint velocities."""
+        s = self.spec
+        dv, dw = s.max_accel * dt, s.max_alpha * dt
+        self.v_cmd = float(np.clip(self.v_target, self.v_cmd - dv, self.v_cmd + dv))
+        self.w_cmd = float(np.clip(self.w_target, self.w_cmd - dw, self.w_cmd + dw))
         r = s.wheel_radius * s.scale
         half = s.track * s.scale / 2
         wl = (self.v_cmd - self.w_cmd * half) / r
@@ -68,7 +78,7 @@ class DiffDriveRobot:
                                     forces=[s.wheel_force] * len(self.wheels), physicsClientId=self.client)
 
     def stop(self) -> None:
-        self.v_cmd = self.w_cmd = 0.0
+        self.v_cmd = self.w_cmd = self.v_target = self.w_target = 0.0
         p.setJointMotorControlArray(self.body, self.wheels, p.VELOCITY_CONTROL,
                                     targetVelocities=[0.0] * len(self.wheels),
                                     forces=[self.spec.wheel_force] * len(self.wheels), physicsClientId=self.client)

@@ -41,7 +41,7 @@ class RgbdCamera:
         rgba = np.asarray(rgba, dtype=np.uint8).reshape(c.height, c.width, 4)
         zbuf = np.asarray(zbuf, dtype=np.float32).reshape(c.height, c.width)
         depth = c.far_m * c.near_m / (c.far_m - (c.far_m - c.near_m) * zbuf)
-        depth[zbuf >= 1.0] = np.nan  # nothing hit within the far plane
+        depth[depth >= c.far_m * 0.999] = np.nan  # nothing hit before the far plane
         seg = np.asarray(seg, dtype=np.int32).reshape(c.height, c.width)
         return Frame(rgb=np.ascontiguousarray(rgba[..., :3]), depth=depth.astype(np.float32),
                      seg=seg, stamp=stamp)

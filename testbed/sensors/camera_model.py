@@ -26,9 +26,12 @@ class Intrinsics:
 
     @classmethod
     def from_fov(cls, width: int, height: int, fov_deg: float) -> "Intrinsics":
-        """Vertical field of view, square pixels (as PyBullet's projection matrix)."""
+        """Vertical field of view, square pixels (as PyBullet's projection matrix).
+        TinyRenderer's rows sit half a pixel off the centre: measured on a rendered floor,
+        heights come out exact with cy = (H - 1)/2 - 0.5, and the floor is left-right
+        symmetric with cx = (W - 1)/2."""
         fy = (height / 2) / math.tan(math.radians(fov_deg) / 2)
-        return cls(width, height, fy, fy, (width - 1) / 2, (height - 1) / 2)
+        return cls(width, height, fy, fy, (width - 1) / 2, (height - 1) / 2 - 0.5)
 
     def scaled(self, width: int, height: int) -> "Intrinsics":
         sx, sy = width / self.width, height / self.height

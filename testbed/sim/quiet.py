@@ -1,7 +1,10 @@
 """Silence the C-level stdout chatter of PyBullet's URDF importer (b3Warning lines)."""
 import contextlib
+import ctypes
 import os
 import sys
+
+_LIBC = ctypes.CDLL(None)
 
 
 @contextlib.contextmanager
@@ -18,5 +21,6 @@ def quiet_stdout():
         try:
             yield
         finally:
+            _LIBC.fflush(None)  # C stdio buffers: flush into /dev/null before restoring
             os.dup2(saved, fd)
             os.close(saved)

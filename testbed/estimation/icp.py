@@ -1,0 +1,279 @@
+"""KISS-ICP front end on robot-frame depth clouds, and the Localizer that fuses it with wheel
+odometry in the pose EKF.
+
+KISS-ICP is LiDAR odometry; on a depth camera it needs help: the floor is removed (it makes
+the problem look well constrained in z while hiding the lack of horizontal structure), the
+odometry increment is its motion prior, the pose is projected to SE2 after every frame, and
+frames whose horizontal geometry cannot constrain both horizontal directions (a corridor of two
+parallel walls) are flagged degenerate and not used as measurements.
+
+Why the Localizer uses the ICP *increment* (relative update, the default): KISS-ICP's local map
+only keeps points within max_range of the robot, so its absolute pose drifts like any odometry.
+An absolute update with a fixed covariance would simply pull the filter onto ICP's drifting
+track and, once ICP has slipped once, the gate would reject it for good. The increment between
+frames, fused with the odometry increment over the same interval (stochastic cloning), lets
+each source correct the other frame by frame, and one bad frame costs one frame.
+`icp_update: absolute` is kept for comparison.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from testbed.estimation.ekf import PoseEKF, relative_pose
+from testbed.estimation.settings import EstimationConfig
+from testbed.sensors.camera_model import se2_matrix
+from testbed.sensors.odometry import compose, wrap_angle
+
+
+def as_matrix(delta) -> np.ndarray:
+    """A 4x4 transform from an SE2 triple (x, y, theta) or a 4x4."""
+    d = np.asarray(delta, float)
+    return d.copy() if d.shape == (4, 4) else se2_matrix(*d)
+
+
+def to_se2(T: np.ndarray) -> np.ndarray:
+    """Planar part (x, y, yaw) of a 4x4 transform."""
+    return np.array([T[0, 3], T[1, 3], math.atan2(T[1, 0], T[0, 0])])
+
+
+def _rot2(theta: float) -> np.ndarray:
+    c, s = math.cos(theta), math.sin(theta)
+    return np.array([[c, -s], [s, c]])
+
+
+def normal_scatter(points_xy: np.ndarray, voxel: float, k: int) -> np.ndarray | None:
+    """2x2 scatter of the horizontal surface normals, weighted by how line-like each
+    neighbourhood is. Its eigenvalues are the point-to-plane information on x and y: a small
+    one means translation along that direction is unobservable. None if too few points."""
+    keys = np.floor(points_xy / voxel).astype(np.int64)
+    _, idx = np.unique(keys, axis=0, return_index=True)
+    p = points_xy[idx]
+    if len(p) <= k:
+        return None
+    _, nb = cKDTree(p).query(p, k=k)
+    q = p[nb] - p[nb].mean(axis=1, keepdims=True)          # (n, k, 2)
+    C = np.einsum("nki,nkj->nij", q, q) / k
+    w, V = np.linalg.eigh(C)                                # ascending eigenvalues
+    normals = V[:, :, 0]
+    linearity = 1.0 - w[:, 0] / np.maximum(w[:, 1], 1e-12)
+    M = np.einsum("n,ni,nj->ij", linearity, normals, normals)
+    return M / max(linearity.sum(), 1e-12)
+
+
+@dataclass
+class IcpResult:
+    ok: bool
+    reason: str = ""
+    pose: np.ndarray | None = None       # (x, y, theta) in the ICP frame (robot start pose)
+    delta: np.ndarray | None = None      # (x, y, theta) since the last frame, previous robot frame
+    cov: np.ndarray | None = None        # 3x3 of pose (icp_sigma_*), shaped by the geometry
+    cov_delta: np.ndarray | None = None  # 3x3 of delta (icp_rel_sigma_*), same shaping
+    n_points: int = 0
+    ratio: float = float("nan")          # min/max eigenvalue of the normal scatter
+
+
+class IcpFrontEnd:
+    def __init__(self, cfg: EstimationConfig, threads: int = 1):
+        from kiss_icp.config import KISSConfig  # heavy import kept out of module import
+        from kiss_icp.config.config import (AdaptiveThresholdConfig, DataConfig, MappingConfig,
+                                            RegistrationConfig)
+        from kiss_icp.kiss_icp import KissICP
+        self.cfg = cfg
+        kcfg = KISSConfig(
+            data=DataConfig(max_range=cfg.icp_max_range_m, min_range=cfg.icp_min_range_m,
+                            deskew=False),
+            mapping=MappingConfig(voxel_size=cfg.icp_voxel_m,
+                                  max_points_per_voxel=cfg.icp_max_points_per_voxel),
+            registration=RegistrationConfig(max_num_threads=threads,
+                                            max_num_iterations=cfg.icp_max_iterations),
+            adaptive_threshold=AdaptiveThresholdConfig(
+                initial_threshold=cfg.icp_initial_threshold_m, min_motion_th=cfg.icp_min_motion_m))
+        self.icp = KissICP(kcfg)
+        self._no_stamps = np.empty(0)
+
+    @property
+    def pose(self) -> np.ndarray:
+        """Current SE2 pose in the ICP frame (follows the prior when frames are skipped)."""
+        return to_se2(self.icp.last_pose)
+
+    def preprocess(self, points) -> np.ndarray:
+        """Finite points between floor and ceiling cut and within the range limits."""
+        p = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+        p = p[np.all(np.isfinite(p), axis=1)]
+        r = np.linalg.norm(p, axis=1)
+        c = self.cfg
+        keep = ((p[:, 2] >= c.floor_cut_m) & (p[:, 2] <= c.ceiling_cut_m)
+                & (r >= c.icp_min_range_m) & (r <= c.icp_max_range_m))
+        return np.ascontiguousarray(p[keep])
+
+    def register(self, points_robot, odom_delta=None) -> IcpResult:
+        """Register one robot-frame cloud. odom_delta: the odometry increment since the last
+        call (SE2 triple or 4x4), used as the motion prior; None keeps KISS-ICP's
+        constant-velocity prior."""
+        cfg, icp = self.cfg, self.icp
+        if odom_delta is not None:
+            icp.last_delta = as_matrix(odom_delta)
+        prev_T = icp.last_pose.copy()
+        prev = to_se2(prev_T)
+        guess = prev_T @ icp.last_delta
+        try:
+            pts = self.preprocess(points_robot)
+        except Exception as exc:  # malformed input: the frame is lost, tracking goes on
+            return self._skip(prev_T, guess, f"bad_input: {exc}")
+        n = len(pts)
+        if n < cfg.min_points:
+            return self._skip(prev_T, guess, "too_few_points", n)
+        M = normal_scatter(pts[:, :2], cfg.icp_voxel_m, cfg.normal_neighbours)
+        if M is None:
+            return self._skip(prev_T, guess, "too_few_points", n)
+        evals, evecs = np.linalg.eigh(M)
+        ratio = float(evals[0] / max(evals[1], 1e-12))
+
+        first = icp.local_map.empty()
+        try:
+            icp.register_frame(pts, self._no_stamps)
+        except Exception as exc:  # never let the front end crash an episode
+            return self._skip(prev_T, guess, f"icp_error: {exc}", n)
+        T = icp.last_pose
+        if not np.all(np.isfinite(T)):
+            return self._skip(prev_T, guess, "icp_error: non-finite pose", n)
+        pose = to_se2(T)
+
+        degenerate = ratio < cfg.degeneracy_ratio
+        if degenerate:
+            # Along the weak direction ICP only slides; take the prior's position there.
+            v = _rot2(pose[2]) @ evecs[:, 0]
+            pose[:2] += v * (v @ (guess[:2, 3] - pose[:2]))
+        if cfg.icp_planar or degenerate:
+            icp.last_pose = se2_matrix(*pose)
+            icp.last_delta = np.linalg.inv(se2_matrix(*prev)) @ icp.last_pose
+        if first:
+            return IcpResult(False, "first_frame", pose=pose, n_points=n, ratio=ratio)
+        if degenerate:
+            return IcpResult(False, "degenerate", pose=pose, n_points=n, ratio=ratio)
+
+        delta = relative_pose(prev, pose)
+        # Shape the covariance by the geometry: sigma^2 along the best-constrained horizontal
+        # direction, up to sigma^2 / ratio along the weakest.
+        info_xy = M / evals[1]
+        return IcpResult(True, "", pose=pose, delta=delta,
+                         cov=self._cov(info_xy, pose[2], cfg.icp_sigma_xy, cfg.icp_sigma_theta),
+                         cov_delta=self._cov(info_xy, delta[2], cfg.icp_rel_sigma_xy,
+                                             cfg.icp_rel_sigma_theta),
+                         n_points=n, ratio=ratio)
+
+    @staticmethod
+    def _cov(info_xy, theta, sigma_xy, sigma_theta) -> np.ndarray:
+        R = _rot2(theta)  # scatter is in the current robot frame; rotate it to the output's
+        cov = np.zeros((3, 3))
+        cov[:2, :2] = sigma_xy ** 2 * R @ np.linalg.inv(info_xy) @ R.T
+        cov[2, 2] = sigma_theta ** 2
+        return cov
+
+    def _skip(self, prev_T, guess, reason, n=0) -> IcpResult:
+        """Frame not registered: follow the motion prior so the next frame starts right."""
+        self.icp.last_pose = guess
+        self.icp.last_delta = np.linalg.inv(prev_T) @ guess
+        return IcpResult(False, reason, pose=self.pose, n_points=n)
+
+
+@dataclass
+class LocalizerCounters:
+    frames: int = 0
+    accepted: int = 0
+    rejected_gate: int = 0   # EKF chi2 gate or the ICP-vs-odometry check
+    rejected_odom: int = 0   # of those, by the ICP-vs-odometry check
+    degenerate: int = 0      # too few points or ill-conditioned geometry
+    failed: int = 0          # kiss-icp errors, bad input
+    reasons: dict = field(default_factory=dict)
+
+
+class Localizer:
+    """Wheel odometry increments + KISS-ICP in one PoseEKF.
+
+    odom_tick() at the control rate, camera_frame() at the camera rate. pose_odom is dead
+    reckoning, pose_icp the ICP track anchored at the start estimate, pose_ekf the fusion."""
+
+    def __init__(self, cfg: EstimationConfig, pose0=(0.0, 0.0, 0.0), cov0=None, threads: int = 1):
+        self.cfg = cfg
+        # The bias state is only observable through ICP; without it, it is dead weight.
+        bias = cfg.heading_bias_std if cfg.icp_enabled else 0.0
+        self.ekf = PoseEKF(pose0, cov0, cfg.gate_chi2, bias, cfg.heading_bias_walk)
+        self.icp = IcpFrontEnd(cfg, threads) if cfg.icp_enabled else None
+        self.anchor = np.asarray(pose0, float).copy()  # ICP frame = the robot's start estimate
+        self.pose_odom = self.anchor.copy()
+        self.pose_icp = self.anchor.copy()
+        self.counters = LocalizerCounters()
+        self.last_result: IcpResult | None = None
+        self._reset_interval()
+
+    @property
+    def pose_ekf(self) -> np.ndarray:
+        return self.ekf.pose
+
+    @property
+    def cov(self) -> np.ndarray:
+        return self.ekf.cov
+
+    def _reset_interval(self):
+        self._odom_delta = np.zeros(3)    # odometry increment since the last camera frame
+        self._odom_cov = np.zeros((3, 3))
+        self.ekf.clone()
+
+    def odom_tick(self, delta, Q) -> None:
+        delta = np.asarray(delta, float)
+        Q = np.asarray(Q, float) * self.cfg.odom_cov_inflation
+        self.ekf.predict(delta, Q)
+        self.pose_odom = compose(self.pose_odom, delta)
+        # Accumulate the interval increment and its covariance (compounding Jacobians).
+        d, th = self._odom_delta, self._odom_delta[2]
+        c, s = math.cos(th), math.sin(th)
+        J1 = np.array([[1, 0, -s * delta[0] - c * delta[1]],
+                       [0, 1, c * delta[0] - s * delta[1]], [0, 0, 1]])
+        J2 = np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])
+        self._odom_cov = J1 @ self._odom_cov @ J1.T + J2 @ Q @ J2.T
+        self._odom_delta = compose(d, delta)
+
+    def camera_frame(self, points_robot) -> IcpResult | None:
+        if self.icp is None:
+            return None
+        cnt = self.counters
+        cnt.frames += 1
+        res = self.icp.register(points_robot, self._odom_delta)
+        self.last_result = res
+        self.pose_icp = compose(self.anchor, self.icp.pose)
+        if not res.ok:
+            key = res.reason.split(":")[0]
+            cnt.reasons[key] = cnt.reasons.get(key, 0) + 1
+            if key in ("too_few_points", "degenerate"):
+                cnt.degenerate += 1
+            elif key != "first_frame":
+                cnt.failed += 1
+        elif not self._agrees_with_odometry(res):
+            cnt.rejected_gate += 1
+            cnt.rejected_odom += 1
+        elif self._ekf_update(res):
+            cnt.accepted += 1
+        else:
+            cnt.rejected_gate += 1
+        self._reset_interval()
+        return res
+
+    def _agrees_with_odometry(self, res: IcpResult) -> bool:
+        e = res.delta - self._odom_delta
+        e[2] = wrap_angle(e[2])
+        S = self._odom_cov + res.cov_delta
+        d2 = float(e @ np.linalg.solve(S, e))
+        return d2 <= self.cfg.icp_odom_gate_k ** 2
+
+    def _ekf_update(self, res: IcpResult) -> bool:
+        if self.cfg.icp_update == "relative":
+            return self.ekf.update_relative(res.delta, res.cov_delta)
+        z = compose(self.anchor, res.pose)
+        R = np.eye(3)
+        R[:2, :2] = _rot2(self.anchor[2])
+        return self.ekf.update_pose(z, R @ res.cov @ R.T)

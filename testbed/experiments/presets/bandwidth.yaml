@@ -1,0 +1,8 @@
+# Sensitivity to the aggregate channel capacity B_max (bits per step, all robots), 6 robots.
+name: bandwidth
+world: warehouse
+base: {run.robots: 6}
+grid:
+  channel.bmax_bits: [150000, 300000, 600000, 1200000]
+  mode: [semantic, raw]
+seeds: 3

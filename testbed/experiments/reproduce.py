@@ -1,0 +1,21 @@
+"""Reproduce the paper's headline comparison: run the `paper` preset (warehouse, 4 and 6
+robots, semantic vs raw, the same seeds for both modes), write its report and return the table
+of our medians beside the paper's numbers."""
+from __future__ import annotations
+
+from pathlib import Path
+
+from testbed.experiments import sweep
+
+
+def reproduce(out: str | Path, workers: int | None = None, seeds: int | None = None,
+              progress: bool = True) -> tuple[dict, Path, str]:
+    """Returns the sweep summary, the report page and the side-by-side table as text."""
+    from testbed.report import figures, html
+
+    spec = sweep.with_seeds(sweep.preset("paper"), seeds)
+    out = Path(out)
+    summary = sweep.run_sweep(spec, out, workers=workers, progress=progress)
+    page = html.build([out], out / "report")
+    rows, _ = html.load_rows([out])
+    return summary, page, figures.paper_table_text(rows)

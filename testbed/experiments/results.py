@@ -1,0 +1,94 @@
+"""Run folders as table rows: flatten a run's metrics into columns and read/write the tidy
+results table (Parquet). Shared by the sweep (which writes it) and the report (which reads it)."""
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+from typing import Any, Iterable
+
+FAILED = "failed.json"
+PARAMS = "params.json"
+
+
+def flatten(d: dict, prefix: str = "") -> dict[str, Any]:
+    """Scalars stay, nested dicts become 'key.sub' columns, lists become JSON strings, so
+    metrics added later (comm_bits_by_kind, ate_*) need no code here."""
+    out: dict[str, Any] = {}
+    for k, v in d.items():
+        key = f"{prefix}{k}"
+        if isinstance(v, dict):
+            out.update(flatten(v, key + "."))
+        elif isinstance(v, (list, tuple)):
+            out[key] = json.dumps(v)
+        else:
+            out[key] = v
+    return out
+
+
+def read_json(path: Path) -> dict | None:
+    try:
+        return json.loads(Path(path).read_text())
+    except (FileNotFoundError, json.JSONDecodeError):
+        return None
+
+
+def write_json(path: Path, data: dict) -> None:
+    write_atomic(Path(path), json.dumps(data, indent=2) + "\n")
+
+
+def write_atomic(path: Path, data: str | bytes) -> None:
+    tmp = path.with_name(path.name + ".part")
+    tmp.write_bytes(data.encode() if isinstance(data, str) else data)
+    os.replace(tmp, path)
+
+
+def run_status(run_dir: Path) -> str:
+    """ok (metrics.json written last, so the run finished), failed, or pending."""
+    if (run_dir / "metrics.json").is_file():
+        return "ok"
+    return "failed" if (run_dir / FAILED).is_file() else "pending"
+
+
+def read_run(run_dir: Path) -> dict[str, Any]:
+    """One row: id, status, error, the sweep parameters (params.json) and flat metrics."""
+    run_dir = Path(run_dir)
+    status = run_status(run_dir)
+    meta = read_json(run_dir / PARAMS) or {}
+    row: dict[str, Any] = {"id": meta.get("id", run_dir.name), "status": status, "error": None}
+    row.update(meta.get("params", {}))
+    if status == "ok":
+        row.update(flatten(read_json(run_dir / "metrics.json") or {}))
+    elif status == "failed":
+        row["error"] = (read_json(run_dir / FAILED) or {}).get("error", "unknown error")
+    return row
+
+
+def _column(values: list) -> "pa.Array":
+    import pyarrow as pa
+
+    try:
+        return pa.array(values)
+    except (pa.ArrowInvalid, pa.ArrowTypeError):  # mixed types (e.g. a grid of str and int)
+        return pa.array([None if v is None else json.dumps(v) for v in values])
+
+
+def write_table(rows: Iterable[dict], path: Path) -> None:
+    """Columns are the union of all rows' keys in first-seen order; missing cells are null."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    rows = list(rows)
+    names: dict[str, None] = {}
+    for r in rows:
+        names.update(dict.fromkeys(r))
+    table = pa.table({n: _column([r.get(n) for r in rows]) for n in names})
+    tmp = path.with_name(path.name + ".part")
+    pq.write_table(table, tmp)
+    os.replace(tmp, path)
+
+
+def read_table(path: Path) -> list[dict]:
+    import pyarrow.parquet as pq
+
+    return pq.read_table(path).to_pylist()

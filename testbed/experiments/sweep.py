@@ -1,0 +1,372 @@
+"""Parameter sweeps: a YAML spec expands into runs (grid point x seed), each run goes into its
+own folder DIR/runs/<id>, and the tidy table DIR/results.parquet is rebuilt from the folders.
+
+Spec:
+    name: pose-noise                  # optional; default: the file's stem
+    world: warehouse                  # shipped name or a world YAML (relative to the spec)
+    base: {run.robots: 4}             # dotted config keys applied to every run
+    grid: {noise.scale: [0, 1, 2], mode: [semantic, raw]}   # every combination is run
+    seeds: 5                          # or a list [0, 3, 7]
+
+`mode` and `robots` (any run.* field) are shorthands for run.mode / run.robots. Each run's
+run.seed is its listed seed, and the seed alone fixes the world layout, the sensor noise and
+the channel draws: the same seed across modes gives the same world, so modes can be compared
+pairwise seed by seed.
+
+Resumable: a run whose folder has metrics.json (written last by the runner) is skipped, so an
+interrupted sweep loses no finished run. A run that raises leaves failed.json with its error and
+the sweep goes on; a rerun retries it.
+"""
+from __future__ import annotations
+
+import dataclasses
+import datetime as _dt
+import hashlib
+import itertools
+import json
+import os
+import re
+import subprocess
+import sys
+import traceback
+from contextlib import contextmanager
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+from typing import Any, Callable
+
+import yaml
+
+from testbed import config
+from testbed.config import ConfigError
+from testbed.experiments.results import (FAILED, PARAMS, read_run, run_status, write_atomic,
+                                         write_json, write_table)
+
+SPEC_KEYS = ("name", "world", "base", "grid", "seeds")
+EXECUTORS = ("local", "ray")
+# one thread per run: parallelism comes from running several runs, not from BLAS/torch threads
+THREAD_ENV = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+
+
+@dataclass(frozen=True)
+class Spec:
+    name: str
+    world: str                    # as written in the spec (part of every run id)
+    base: dict[str, Any]          # full dotted key -> value
+    grid: dict[str, list]         # full dotted key -> values
+    seeds: list[int]
+    world_path: str               # where to load the world from (absolute for a file)
+
+    def resolved(self) -> dict:
+        return {"name": self.name, "world": self.world, "base": self.base, "grid": self.grid,
+                "seeds": self.seeds}
+
+
+@dataclass(frozen=True)
+class Point:
+    id: str
+    params: dict[str, Any]        # base + grid values + run.seed: everything the run sets
+    label: str                    # the grid values and seed, for messages
+
+
+# ---------------------------------------------------------------- the spec
+
+def _full_key(key: str, where: str) -> str:
+    try:
+        keys, _ = config.parse_override(f"{key}=0")
+    except ConfigError as e:
+        raise ConfigError(f"sweep {where}: {e}") from None
+    full = ".".join(keys)
+    if full == "run.seed":
+        raise ConfigError(f"sweep {where}: set the seeds with 'seeds:', not {key}")
+    return full
+
+
+def _flat(d: dict, prefix: str = "") -> dict:
+    """base may be nested ({noise: {scale: 2}}) or dotted ({noise.scale: 2}): both mean one key."""
+    out = {}
+    for k, v in d.items():
+        if isinstance(v, dict):
+            out.update(_flat(v, f"{prefix}{k}."))
+        else:
+            out[f"{prefix}{k}"] = v
+    return out
+
+
+def _seeds(value) -> list[int]:
+    if isinstance(value, bool) or value is None:
+        raise ConfigError("sweep seeds: expected a count or a list of seeds")
+    if isinstance(value, int):
+        if value < 1:
+            raise ConfigError("sweep seeds: the count must be at least 1")
+        return list(range(value))
+    if isinstance(value, list) and value and all(isinstance(s, int) and not isinstance(s, bool) and s >= 0
+                                                 for s in value):
+        if len(set(value)) != len(value):
+            raise ConfigError("sweep seeds: listed twice")
+        return list(value)
+    raise ConfigError("sweep seeds: expected a count or a non-empty list of non-negative integers")
+
+
+def parse_spec(data: dict, name: str = "sweep", root: Path | None = None) -> Spec:
+    """Check the spec's shape and its keys (values are checked by check())."""
+    if not isinstance(data, dict):
+        raise ConfigError("sweep spec: expected a mapping")
+    unknown = [k for k in data if k not in SPEC_KEYS]
+    if unknown:
+        raise ConfigError(f"sweep spec: unknown key '{unknown[0]}' (expected {', '.join(SPEC_KEYS)})")
+    world = data.get("world")
+    if not isinstance(world, str) or not world:
+        raise ConfigError("sweep world: expected a world name or a world YAML path")
+    world_path = world
+    if world.endswith((".yaml", ".yml")) and root is not None and not Path(world).is_absolute():
+        world_path = str((root / world).resolve())
+    for section in ("base", "grid"):
+        if not isinstance(data.get(section) or {}, dict):
+            raise ConfigError(f"sweep {section}: expected a mapping of config keys")
+    base = {_full_key(k, "base"): v for k, v in _flat(data.get("base") or {}).items()}
+    grid = {}
+    for k, values in (data.get("grid") or {}).items():
+        if not isinstance(values, list) or not values:
+            raise ConfigError(f"sweep grid: {k}: expected a non-empty list of values")
+        if len({json.dumps(v, sort_keys=True, default=str) for v in values}) < len(values):
+            raise ConfigError(f"sweep grid: {k}: a value is listed twice")
+        grid[_full_key(k, "grid")] = values
+    both = set(base) & set(grid)
+    if both:
+        raise ConfigError(f"sweep spec: {sorted(both)[0]} is in both base and grid")
+    return Spec(str(data.get("name") or name), world, base, grid, _seeds(data.get("seeds", 1)),
+                world_path)
+
+
+def load_spec(path: str | Path) -> Spec:
+    path = Path(path)
+    return parse_spec(config.read_yaml(path), name=path.stem, root=path.parent.resolve())
+
+
+def preset_names() -> list[str]:
+    root = resources.files("testbed.experiments") / "presets"
+    return sorted(p.name[:-5] for p in root.iterdir() if p.name.endswith(".yaml"))
+
+
+def preset(name: str) -> Spec:
+    path = resources.files("testbed.experiments") / "presets" / f"{name}.yaml"
+    if not path.is_file():
+        raise ConfigError(f"unknown preset '{name}' (known: {', '.join(preset_names())})")
+    return parse_spec(yaml.safe_load(path.read_text()), name=name)
+
+
+def with_seeds(spec: Spec, n: int | None) -> Spec:
+    return spec if n is None else dataclasses.replace(spec, seeds=_seeds(n))
+
+
+# ---------------------------------------------------------------- runs
+
+def _slug(value: Any) -> str:
+    return re.sub(r"[^A-Za-z0-9.+-]+", "", str(value))[:20]
+
+
+def run_id(world: str, params: dict[str, Any], grid: dict[str, Any], seed: int) -> str:
+    """Readable grid values and seed, then a hash of everything the run sets (stable across
+    processes and machines), so a changed base makes new runs instead of reusing old ones."""
+    digest = hashlib.sha1(json.dumps({"world": world, "params": params}, sort_keys=True,
+                                     default=str).encode()).hexdigest()[:10]
+    words = [f"{k.rsplit('.', 1)[-1]}-{_slug(v)}" for k, v in grid.items()] + [f"seed-{seed}"]
+    return f"{'_'.join(words)[:80]}_{digest}"
+
+
+def points(spec: Spec) -> list[Point]:
+    out = []
+    for values in itertools.product(*spec.grid.values()):
+        grid = dict(zip(spec.grid, values))
+        for seed in spec.seeds:
+            params = {**spec.base, **grid, "run.seed": seed}
+            label = ", ".join(f"{k}={v}" for k, v in {**grid, "seed": seed}.items())
+            out.append(Point(run_id(spec.world, params, grid, seed), params, label))
+    return out
+
+
+def check(spec: Spec) -> list[Point]:
+    """Load every run's config before anything runs: a bad key or value fails the whole sweep
+    with one line naming it."""
+    pts = points(spec)
+    for p in pts:
+        try:
+            config.load(spec.world_path, overrides=p.params)
+        except ConfigError as e:
+            raise ConfigError(f"sweep {spec.name} ({p.label}): {e}") from None
+    return pts
+
+
+def _record_failure(task: dict, error: BaseException) -> dict:
+    run_dir = Path(task["dir"])
+    run_dir.mkdir(parents=True, exist_ok=True)  # a task lost before it started has no folder yet
+    msg = " ".join(f"{type(error).__name__}: {error}".split())  # one line
+    write_json(run_dir / FAILED, {"error": msg, "traceback": traceback.format_exc()})
+    return read_run(run_dir)
+
+
+def run_one(task: dict) -> dict:
+    """The worker: run one point into its folder and return its table row. A run that raises
+    is recorded in failed.json; only an interrupt escapes."""
+    from testbed.runner import run_to_dir
+
+    run_dir = Path(task["dir"])
+    run_dir.mkdir(parents=True, exist_ok=True)
+    (run_dir / FAILED).unlink(missing_ok=True)
+    write_json(run_dir / PARAMS, {"id": task["id"], "world": task["world"], "params": task["params"]})
+    try:
+        cfg = config.load(task["world"], overrides=task["params"])
+        run_to_dir(cfg, run_dir, plot=task.get("plot", True))
+    except Exception as e:  # noqa: BLE001 - any failure of one run is data, not the end of the sweep
+        return _record_failure(task, e)
+    return read_run(run_dir)
+
+
+# ---------------------------------------------------------------- executors
+
+@contextmanager
+def _single_threaded_env():
+    """Spawned workers inherit os.environ at start: set the thread limits only around the pool."""
+    old = {k: os.environ.get(k) for k in THREAD_ENV}
+    os.environ.update(THREAD_ENV)
+    try:
+        yield
+    finally:
+        for k, v in old.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+
+
+def run_local(tasks: list[dict], workers: int | None, on_done: Callable[[dict], None]) -> None:
+    """workers <= 1: in this process, one after another. Otherwise a process pool; 'spawn'
+    because pybullet and torch do not survive a fork of a process that already loaded them."""
+    if (workers or 1) <= 1:
+        for t in tasks:
+            on_done(run_one(t))
+        return
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+
+    with _single_threaded_env():
+        pool = ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn"))
+        try:
+            futures = {pool.submit(run_one, t): t for t in tasks}
+            for f in as_completed(futures):
+                try:
+                    row = f.result()
+                except Exception as e:  # noqa: BLE001 - the worker process itself died
+                    row = _record_failure(futures[f], e)
+                on_done(row)
+        finally:
+            pool.shutdown(wait=True, cancel_futures=True)
+
+
+def run_ray(tasks: list[dict], workers: int | None, on_done: Callable[[dict], None],
+            address: str | None = None) -> None:
+    """Ray tasks calling the same worker. With an address, an existing cluster (its nodes need
+    testbed installed and the sweep folder on a shared file system); else a local instance.
+    A Ray already initialised by the caller is used as it is."""
+    try:
+        import ray
+    except ImportError:
+        raise ConfigError("--executor ray needs ray: pip install 'ray[default]'") from None
+    started = not ray.is_initialized()
+    if started:
+        kw: dict[str, Any] = {"address": address} if address else {"num_cpus": workers, "include_dashboard": False}
+        ray.init(log_to_driver=False, runtime_env={"env_vars": THREAD_ENV}, **kw)
+    remote = ray.remote(num_cpus=1)(run_one)
+    try:
+        pending = {remote.remote(t): t for t in tasks}
+        while pending:
+            done, _ = ray.wait(list(pending), num_returns=1)
+            for ref in done:
+                task = pending.pop(ref)
+                try:
+                    row = ray.get(ref)
+                except Exception as e:  # noqa: BLE001 - the Ray worker died or the task was lost
+                    row = _record_failure(task, e)
+                on_done(row)
+    finally:
+        if started:
+            ray.shutdown()
+
+
+# ---------------------------------------------------------------- the sweep
+
+def package_meta() -> dict:
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        ver = version("testbed")
+    except PackageNotFoundError:
+        ver = None
+    try:
+        r = subprocess.run(["git", "rev-parse", "HEAD"], cwd=Path(__file__).resolve().parent,
+                           capture_output=True, text=True, timeout=10)
+        commit = r.stdout.strip() if r.returncode == 0 else None
+    except (OSError, subprocess.SubprocessError):
+        commit = None
+    return {"package": "testbed", "version": ver, "git_commit": commit}
+
+
+class _Progress:
+    """A tqdm bar of runs (done, failed, time left) on a terminal; silent otherwise."""
+
+    def __init__(self, total: int, done: int, enabled: bool):
+        self.failed = 0
+        self.bar = None
+        if enabled and sys.stderr.isatty():
+            from tqdm import tqdm
+
+            self.bar = tqdm(total=total, initial=done, unit="run", desc="sweep", dynamic_ncols=True)
+
+    def __call__(self, row: dict) -> None:
+        self.failed += row["status"] == "failed"
+        if self.bar is not None:
+            self.bar.set_postfix_str(f"failed {self.failed}", refresh=False)
+            self.bar.update(1)
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
+
+
+def collect(out: Path, pts: list[Point]) -> list[dict]:
+    """The sweep's rows, read back from the run folders (the folders are the truth)."""
+    rows = []
+    for p in pts:
+        rows.append({**read_run(out / "runs" / p.id), "id": p.id, **p.params})
+    write_table(rows, out / "results.parquet")
+    return rows
+
+
+def run_sweep(spec: Spec, out: str | Path, workers: int | None = None, executor: str = "local",
+              address: str | None = None, progress: bool = True, plot: bool = True) -> dict:
+    """Validate every run, then run those without metrics.json; returns counts and the rows."""
+    if executor not in EXECUTORS:
+        raise ConfigError(f"unknown executor '{executor}' (expected {', '.join(EXECUTORS)})")
+    pts = check(spec)
+    out = Path(out).resolve()
+    (out / "runs").mkdir(parents=True, exist_ok=True)
+    write_atomic(out / "sweep.yaml", yaml.safe_dump(spec.resolved(), sort_keys=False))
+    write_json(out / "meta.json", {**package_meta(), "date": _dt.datetime.now(_dt.timezone.utc).isoformat(),
+                                   "executor": executor, "workers": workers, "address": address,
+                                   "name": spec.name, "runs": len(pts)})
+    todo = [{"id": p.id, "dir": str(out / "runs" / p.id), "world": spec.world_path,
+             "params": p.params, "plot": plot}
+            for p in pts if run_status(out / "runs" / p.id) != "ok"]
+    bar = _Progress(len(pts), len(pts) - len(todo), progress)
+    try:
+        if executor == "ray":
+            run_ray(todo, workers, bar, address)
+        else:
+            run_local(todo, workers, bar)
+    finally:
+        bar.close()
+        rows = collect(out, pts)
+    status = [r["status"] for r in rows]
+    return {"out": out, "runs": len(pts), "skipped": len(pts) - len(todo), "ok": status.count("ok"),
+            "failed": status.count("failed"), "rows": rows}

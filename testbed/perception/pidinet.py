@@ -1,0 +1,325 @@
+"""PiDiNet edge detector (Su et al., "Pixel Difference Networks for Efficient Edge
+Detection", ICCV 2021), written from the paper.
+
+Training uses pixel-difference convolutions (PDC); `PiDiNet.convert()` folds every PDC into
+the equivalent plain convolution for inference. Module and parameter names follow the
+official checkpoints, so their state_dicts (minus the "module." prefix) load with
+strict=True.
+"""
+from __future__ import annotations
+
+import contextlib
+import copy
+from collections.abc import Iterator, Mapping
+from importlib.resources import as_file, files
+from os import PathLike
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+PDC_TYPES = ("cd", "ad", "rd", "cv")
+# "carv4": PDC type of layer0 (the initial conv) and of layers 1..15 (the blocks, in order).
+CARV4 = PDC_TYPES * 4
+STAGE_BLOCKS = (3, 4, 4, 4)
+# variant: (C, CDCM width or None, CSAM)
+VARIANTS = {
+    "tiny": (20, 8, True),
+    "tiny-l": (20, None, False),
+    "small": (30, 12, True),
+    "small-l": (30, None, False),
+    "full": (60, 24, True),
+    "full-l": (60, None, False),
+}
+CDCM_DILATIONS = (5, 7, 9, 11)
+# ad: kernel w - w[AD_PERM] (row-major 3x3 indices), i.e. each weight multiplies the
+# difference between a pixel and its clockwise neighbour.
+AD_PERM = [3, 0, 1, 6, 4, 2, 7, 8, 5]
+# rd: flat 5x5 positions of the outer and inner ring, one pair per direction.
+RD_OUTER = [0, 2, 4, 10, 14, 20, 22, 24]
+RD_INNER = [6, 7, 8, 11, 13, 16, 17, 18]
+IMAGENET_MEAN = (0.485, 0.456, 0.406)
+IMAGENET_STD = (0.229, 0.224, 0.225)
+
+
+def plain_kernel(pdc: str, w: torch.Tensor) -> torch.Tensor:
+    """Kernel of the plain conv equal to PDC type `pdc` with 3x3 weights `w`."""
+    if pdc == "cv":
+        return w
+    if pdc == "cd":  # sum_k w_k (x_k - x_centre): the centre tap takes minus the kernel sum
+        k = w.clone()
+        k[:, :, 1, 1] -= w.sum((2, 3))
+        return k
+    flat = w.flatten(2)
+    if pdc == "ad":
+        return (flat - flat[:, :, AD_PERM]).view_as(w)
+    if pdc == "rd":
+        # Flat weights 1..8 give the 8 directions; weight 0 is unused (it is exactly zero
+        # in the official checkpoints, which decayed it for lack of gradient).
+        k = flat.new_zeros(*flat.shape[:2], 25)
+        k[:, :, RD_OUTER] = flat[:, :, 1:]
+        k[:, :, RD_INNER] = -flat[:, :, 1:]
+        return k.view(*w.shape[:2], 5, 5)
+    raise ValueError(f"unknown PDC type {pdc!r}")
+
+
+class PDConv(nn.Conv2d):
+    """3x3 pixel-difference convolution (no bias) of type cd, ad, rd or cv (vanilla)."""
+
+    def __init__(self, pdc: str, in_channels: int, out_channels: int, groups: int = 1):
+        super().__init__(in_channels, out_channels, 3, padding=1, groups=groups, bias=False)
+        if pdc not in PDC_TYPES:
+            raise ValueError(f"unknown PDC type {pdc!r}")
+        self.pdc = pdc
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        if self.pdc == "cd":  # the paper's form: conv minus conv with the kernel sum as 1x1
+            y = F.conv2d(x, self.weight, padding=1, groups=self.groups)
+            return y - F.conv2d(x, self.weight.sum((2, 3), keepdim=True), groups=self.groups)
+        k = plain_kernel(self.pdc, self.weight)
+        return F.conv2d(x, k, padding=k.shape[-1] // 2, groups=self.groups)
+
+    def to_plain(self) -> nn.Conv2d:
+        """Equivalent plain conv: 3x3 for cd/ad/cv, 5x5 with padding 2 for rd."""
+        k = plain_kernel(self.pdc, self.weight.detach())
+        size = k.shape[-1]
+        conv = nn.Conv2d(self.in_channels, self.out_channels, size, padding=size // 2,
+                         groups=self.groups, bias=False)
+        with torch.no_grad():
+            conv.weight.copy_(k)
+        return conv
+
+
+class Block(nn.Module):
+    """Depthwise PDC -> ReLU -> 1x1 conv, plus residual. A downsampling block max-pools
+    2x2 first and maps the residual through a 1x1 shortcut conv with bias."""
+
+    def __init__(self, pdc: str, cin: int, cout: int, downsample: bool):
+        super().__init__()
+        self.downsample = downsample
+        if downsample:
+            self.pool = nn.MaxPool2d(2, 2)
+            self.shortcut = nn.Conv2d(cin, cout, 1)
+        self.conv1 = PDConv(pdc, cin, cin, groups=cin)
+        self.conv2 = nn.Conv2d(cin, cout, 1, bias=False)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        if self.downsample:
+            x = self.pool(x)
+        # In-place ops save memory traffic; none of the overwritten tensors is needed for
+        # the backward pass.
+        y = self.conv2(F.relu(self.conv1(x), inplace=True))
+        return y.add_(self.shortcut(x) if self.downsample else x)
+
+
+class CDCM(nn.Module):
+    """Compact dilation convolution module: ReLU, 1x1 conv, sum of four dilated 3x3 convs."""
+
+    def __init__(self, cin: int, width: int):
+        super().__init__()
+        self.conv1 = nn.Conv2d(cin, width, 1)
+        for i, d in enumerate(CDCM_DILATIONS, 1):
+            setattr(self, f"conv2_{i}",
+                    nn.Conv2d(width, width, 3, padding=d, dilation=d, bias=False))
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        x = self.conv1(F.relu(x))
+        return sum(getattr(self, f"conv2_{i}")(x) for i in range(1, len(CDCM_DILATIONS) + 1))
+
+
+class CSAM(nn.Module):
+    """Compact spatial attention: ReLU, 1x1 conv to 4, 3x3 conv to 1, sigmoid, multiply."""
+
+    def __init__(self, channels: int):
+        super().__init__()
+        self.conv1 = nn.Conv2d(channels, 4, 1)
+        self.conv2 = nn.Conv2d(4, 1, 3, padding=1, bias=False)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return x * torch.sigmoid(self.conv2(self.conv1(F.relu(x))))
+
+
+class SideHead(nn.Module):
+    """1x1 conv reducing a stage's features to one edge-logit channel."""
+
+    def __init__(self, channels: int):
+        super().__init__()
+        self.conv = nn.Conv2d(channels, 1, 1)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.conv(x)
+
+
+class PiDiNet(nn.Module):
+    """PiDiNet with base width `channels` (C); stages have C, 2C, 4C, 4C channels.
+
+    forward(x) takes normalised RGB (N,3,H,W) and returns [side1..side4, fused], each an
+    (N,1,H,W) edge-probability map.
+    """
+
+    def __init__(self, channels: int, cdcm_width: int | None = None, csam: bool = False,
+                 pdcs: tuple[str, ...] = CARV4):
+        super().__init__()
+        stage_channels = (channels, 2 * channels, 4 * channels, 4 * channels)
+        self.init_block = PDConv(pdcs[0], 3, channels)
+        self.stage_names: list[list[str]] = []
+        cin, layer = channels, 1
+        for s, (n_blocks, cout) in enumerate(zip(STAGE_BLOCKS, stage_channels), 1):
+            names = []
+            for b in range(1, n_blocks + 1):
+                names.append(f"block{s}_{b}")
+                setattr(self, names[-1], Block(pdcs[layer], cin, cout, s > 1 and b == 1))
+                cin, layer = cout, layer + 1
+            self.stage_names.append(names)
+
+        head_channels = stage_channels
+        self.dilations = None
+        if cdcm_width:
+            self.dilations = nn.ModuleList(CDCM(c, cdcm_width) for c in stage_channels)
+            head_channels = (cdcm_width,) * 4
+        self.attentions = nn.ModuleList(CSAM(c) for c in head_channels) if csam else None
+        self.conv_reduces = nn.ModuleList(SideHead(c) for c in head_channels)
+        self.classifier = nn.Conv2d(4, 1, 1)
+        # The fused map starts as the mean of the side maps.
+        nn.init.constant_(self.classifier.weight, 0.25)
+        nn.init.zeros_(self.classifier.bias)
+
+    def forward(self, x: torch.Tensor) -> list[torch.Tensor]:
+        size = x.shape[-2:]
+        x = self.init_block(x)
+        sides = []
+        for i, names in enumerate(self.stage_names):
+            for name in names:
+                x = getattr(self, name)(x)
+            f = x
+            if self.dilations is not None:
+                f = self.dilations[i](f)
+            if self.attentions is not None:
+                f = self.attentions[i](f)
+            # 1x1 conv before upsampling: both are linear, so the order does not matter.
+            e = self.conv_reduces[i](f)
+            sides.append(F.interpolate(e, size, mode="bilinear", align_corners=False))
+        fused = self.classifier(torch.cat(sides, 1))
+        return [torch.sigmoid(e) for e in sides + [fused]]
+
+    def convert(self) -> PiDiNet:
+        """Copy in which every PDC is replaced by its equivalent plain conv (for inference)."""
+        plain = copy.deepcopy(self)
+        for name, module in list(plain.named_modules()):
+            if isinstance(module, PDConv):
+                parent, _, attr = name.rpartition(".")
+                setattr(plain.get_submodule(parent), attr, module.to_plain())
+        return plain
+
+
+def build_pidinet(variant: str) -> PiDiNet:
+    """The paper's models: "tiny", "small", "full" (CSAM + CDCM) and their "-l" versions
+    without CSAM and CDCM."""
+    if variant not in VARIANTS:
+        raise ValueError(f"unknown PiDiNet variant {variant!r}; expected one of {list(VARIANTS)}")
+    channels, cdcm_width, csam = VARIANTS[variant]
+    return PiDiNet(channels, cdcm_width, csam)
+
+
+StateSource = str | PathLike | Mapping
+
+
+def read_state_dict(source: StateSource) -> dict[str, torch.Tensor]:
+    """State dict from a file or mapping; accepts {'state_dict': ...} wrappers and strips
+    the "module." prefix that DataParallel adds."""
+    if not isinstance(source, Mapping):
+        source = torch.load(source, map_location="cpu", weights_only=True)
+    state = source.get("state_dict", source)
+    return {k.removeprefix("module."): v for k, v in state.items()}
+
+
+def load_official(path: str | PathLike, variant: str) -> PiDiNet:
+    """PiDiNet with an official checkpoint (e.g. table5_pidinet-tiny.pth) loaded strictly."""
+    model = build_pidinet(variant)
+    model.load_state_dict(read_state_dict(path), strict=True)
+    return model
+
+
+def pidinet_loss(outputs: list[torch.Tensor], target: torch.Tensor, lam: float = 1.1,
+                 ignore: torch.Tensor | None = None) -> torch.Tensor:
+    """Class-weighted BCE summed over all outputs and pixels.
+
+    target is (N,1,H,W) or (N,H,W): 1 edge, 0 non-edge, strictly in between uncertain.
+    ignore (optional, bool, same shape) marks further uncertain pixels. Per image, with
+    N+ / N- the certain positives / negatives and N = N+ + N-, positives weigh N-/N,
+    negatives lam*N+/N, uncertain pixels 0.
+    """
+    shape = outputs[0].shape
+    target = target.reshape(shape).to(outputs[0].dtype)
+    pos, neg = target == 1, target == 0
+    if ignore is not None:
+        certain = ~ignore.reshape(shape).bool()
+        pos, neg = pos & certain, neg & certain
+    n_pos = pos.sum((1, 2, 3), keepdim=True).to(target.dtype)
+    n_neg = neg.sum((1, 2, 3), keepdim=True).to(target.dtype)
+    n = (n_pos + n_neg).clamp(min=1)
+    weight = pos * (n_neg / n) + neg * (lam * n_pos / n)
+    return sum(F.binary_cross_entropy(p, target, weight=weight, reduction="sum")
+               for p in outputs)
+
+
+class MissingWeightsError(FileNotFoundError):
+    """No trained weights are shipped for the requested PiDiNet variant."""
+
+
+def shipped_weights_name(variant: str) -> str:
+    return f"pidinet_{variant.replace('-', '_')}_sim.pt"
+
+
+def _shipped_state_dict(variant: str) -> dict[str, torch.Tensor]:
+    resource = files("testbed") / "data" / shipped_weights_name(variant)
+    if not resource.is_file():
+        raise MissingWeightsError(
+            f"no shipped PiDiNet weights for variant {variant!r}: expected package data "
+            f"testbed/data/{shipped_weights_name(variant)}. Train them first, or pass "
+            f"weights=<path or state_dict> to EdgeDetector.")
+    with as_file(resource) as path:
+        return read_state_dict(path)
+
+
+@contextlib.contextmanager
+def _torch_threads(n: int) -> Iterator[None]:
+    """Temporarily set torch's (process-wide) intra-op thread count."""
+    old = torch.get_num_threads()
+    torch.set_num_threads(n)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(old)
+
+
+class EdgeDetector:
+    """Batched CPU edge detection with a converted (plain-conv) PiDiNet.
+
+    weights: None (the shipped testbed/data weights for `variant`), a path, or a state_dict.
+    """
+
+    def __init__(self, variant: str = "tiny", weights: StateSource | None = None,
+                 threads: int = 1):
+        model = build_pidinet(variant)
+        state = _shipped_state_dict(variant) if weights is None else read_state_dict(weights)
+        model.load_state_dict(state, strict=True)
+        self.model = model.convert().eval().to(memory_format=torch.channels_last)
+        self.threads = threads
+        std = torch.tensor(IMAGENET_STD).view(1, 3, 1, 1)
+        # ImageNet normalisation of uint8 input as one multiply-add: x * scale - offset.
+        self._scale = 1.0 / (255.0 * std)
+        self._offset = torch.tensor(IMAGENET_MEAN).view(1, 3, 1, 1) / std
+
+    @torch.inference_mode()
+    def predict(self, rgb_batch: np.ndarray) -> np.ndarray:
+        """uint8 RGB images (N,H,W,3) -> fused edge probabilities, float32 (N,H,W)."""
+        rgb = np.asarray(rgb_batch)
+        if rgb.dtype != np.uint8 or rgb.ndim != 4 or rgb.shape[-1] != 3:
+            raise ValueError(f"expected uint8 (N,H,W,3), got {rgb.dtype} {rgb.shape}")
+        # NHWC memory viewed as NCHW is already channels_last.
+        x = torch.from_numpy(rgb).permute(0, 3, 1, 2).float() * self._scale - self._offset
+        with _torch_threads(self.threads):
+            fused = self.model(x)[-1]
+        return fused[:, 0].contiguous().numpy()

@@ -1,0 +1,187 @@
+"""`testbed report`: one self-contained HTML page (figures embedded as PNG data URIs, no
+external resources, no JavaScript) with the PNGs written beside it, from run folders
+(metrics.json) and sweep folders (results.parquet or runs/), one or several."""
+from __future__ import annotations
+
+import base64
+import datetime as _dt
+import html
+import io
+import statistics
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from testbed.config import ConfigError
+from testbed.experiments.results import FAILED, read_json, read_run, read_table, write_atomic
+from testbed.report import figures as F
+
+# columns filled from a run's config.yaml when its row lacks them (single runs, failed runs,
+# sweeps that did not vary them), so runs from different inputs can be compared; any
+# parameter column of any input is filled the same way
+FILL = {"world": "world.name", "mode": "run.mode", "robots": "run.robots", "seed": "run.seed",
+        "noise.scale": "noise.scale", "channel.loss": "channel.loss", "channel.bmax_bits": "channel.bmax_bits"}
+MAX_SNAPSHOTS = 48
+
+
+# ---------------------------------------------------------------- inputs
+
+def _is_run(d: Path) -> bool:
+    return (d / "metrics.json").is_file() or (d / FAILED).is_file()
+
+
+def _fill(row: dict, run_dir: Path, keys: dict[str, str]) -> dict:
+    try:
+        cfg = yaml.safe_load((run_dir / "config.yaml").read_text()) or {}
+    except (OSError, yaml.YAMLError):
+        cfg = {}
+    for col, key in keys.items():
+        if row.get(col) is None:
+            node: Any = cfg
+            for k in key.split("."):
+                node = node.get(k) if isinstance(node, dict) else None
+            row[col] = node
+    return {**row, "run_dir": str(run_dir)}
+
+
+def load_rows(dirs: list[str | Path]) -> tuple[list[dict], list[dict]]:
+    """Rows (one per run, with run_dir) and the inputs they came from."""
+    rows, sources, seen = [], [], set()
+    for d in map(Path, dirs):
+        if _is_run(d):
+            found = [(read_run(d), d)]
+        elif (d / "results.parquet").is_file():
+            found = [(r, d / "runs" / str(r["id"])) for r in read_table(d / "results.parquet")]
+        elif (d / "runs").is_dir():
+            found = [(read_run(r), r) for r in sorted((d / "runs").iterdir()) if r.is_dir()]
+        else:
+            raise ConfigError(f"{d}: neither a run folder (metrics.json) nor a sweep folder "
+                              "(results.parquet or runs/)")
+        sources.append({"path": str(d), "kind": "run" if _is_run(d) else "sweep", "runs": len(found),
+                        **(read_json(d / "meta.json") or {})})
+        for row, run_dir in found:
+            if run_dir.resolve() not in seen:
+                seen.add(run_dir.resolve())
+                rows.append((row, run_dir))
+    # a parameter one sweep varied is read from the config of runs that did not set it
+    keys = {**FILL, **{c: c for row, _ in rows for c in row if F.is_param(c)}}
+    return [_fill(row, run_dir, keys) for row, run_dir in rows], sources
+
+
+# ---------------------------------------------------------------- page parts
+
+def _png(fig) -> bytes:
+    import matplotlib.pyplot as plt
+
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=100)
+    plt.close(fig)
+    return buf.getvalue()
+
+
+def _img(data: bytes, alt: str) -> str:
+    return (f'<img alt="{html.escape(alt)}" src="data:image/png;base64,'
+            f'{base64.b64encode(data).decode()}">')
+
+
+def _table(head: list[str], body: list[list[Any]]) -> str:
+    th = "".join(f"<th>{html.escape(str(h))}</th>" for h in head)
+    tr = "".join("<tr>" + "".join(f"<td>{html.escape(str(c))}</td>" for c in line) + "</tr>" for line in body)
+    return f"<table><thead><tr>{th}</tr></thead><tbody>{tr}</tbody></table>"
+
+
+def _spread(vs: list[float]) -> str:
+    if not vs:
+        return "—"
+    f = lambda v: f"{v:.3g}" if abs(v) < 1000 else f"{v:.0f}"  # noqa: E731
+    return f"{f(statistics.median(vs))} [{f(min(vs))}–{f(max(vs))}]"
+
+
+def summary_table(rows: list[dict]) -> str:
+    """One line per configuration: runs finished and failed, median [min-max] over seeds."""
+    keys = ["world", "mode", "robots"] + [k for k in F.params(rows) if k != "robots"]
+    groups: dict[tuple, list[dict]] = {}
+    for r in rows:
+        groups.setdefault(tuple(F.hashable(r.get(k)) for k in keys), []).append(r)
+    body = []
+    for key, rs in sorted(groups.items(), key=lambda kv: [str(x) for x in kv[0]]):
+        good = F.ok(rs)
+        body.append([*("—" if v is None else v for v in key), len(good), len(rs) - len(good),
+                     _spread(F.values(good, "steps")), _spread(F.values(good, "comm_bits", 1e-6)),
+                     _spread(F.values(good, "distance_m")), _spread(F.values(good, "targets_delivered"))])
+    head = keys + ["ok", "failed", "steps", "comm [Mb]", "distance [m]", "delivered"]
+    return _table(head, body)
+
+
+def paper_section(rows: list[dict]) -> str:
+    body = [[F.fmt(r[k], k) for k, _ in F.PAPER_COLUMNS] for r in F.paper_table(rows)]
+    return _table([h for _, h in F.PAPER_COLUMNS], body)
+
+
+def _snapshots(rows: list[dict]) -> list[tuple[str, bytes]]:
+    shots = []
+    for r in rows:
+        for p in sorted(Path(r["run_dir"]).glob("scene_*.png")):
+            shots.append((f"{Path(r['run_dir']).name} / {p.name}", p.read_bytes()))
+    return shots[:MAX_SNAPSHOTS]
+
+
+STYLE = """
+body{font-family:system-ui,sans-serif;margin:2em auto;max-width:1400px;padding:0 1em;color:#222}
+h1{font-size:1.5em} h2{font-size:1.2em;margin-top:2em;border-bottom:1px solid #ccc}
+table{border-collapse:collapse;font-size:.85em;margin:.5em 0} td,th{border:1px solid #ccc;padding:.2em .5em}
+th{background:#f3f3f3} img{max-width:100%;display:block;margin:.5em 0} figure{margin:1em 0}
+figcaption,.note{color:#555;font-size:.85em} .snap{display:inline-block;width:32%;vertical-align:top}
+"""
+
+
+def build(dirs: list[str | Path], out: str | Path) -> Path:
+    """Write OUT/index.html and the figure PNGs; returns the page's path."""
+    rows, sources = load_rows(dirs)
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    parts: list[str] = []
+
+    def figure(name: str, title: str, fig, caption: str) -> None:
+        if fig is None:
+            return
+        data = _png(fig)
+        write_atomic(out / f"{name}.png", data)
+        parts.append(f"<h2>{html.escape(title)}</h2><figure>{_img(data, title)}"
+                     f"<figcaption>{html.escape(caption)}</figcaption></figure>")
+
+    good = F.ok(rows)
+    parts.append("<h2>Runs</h2>" + summary_table(rows))
+    parts.append("<h2>Beside the paper</h2><p class=note>Paper: Xue et al., headline numbers (warehouse). "
+                 "Ours: median over seeds; ratio = raw / semantic.</p>" + paper_section(rows))
+    figure("bars", "Communication, completion and distance", F.bars(good),
+           "Median over seeds per mode and team size; whiskers span min to max. Communication on a log axis "
+           "(a mode that sends nothing has no bar; oracle's channel is not counted).")
+    figure("trajectories", "Trajectories", F.trajectories(good),
+           "True robot paths on the same seed (same world) for each mode; squares are targets, green the depot.")
+    figure("progress", "Discovered and delivered over time", F.progress_curves(good),
+           "Cumulative targets discovered (dashed) and delivered (solid), median over seeds.")
+    for key in F.sensitivity_keys(rows):
+        figure(f"sensitivity_{key}", f"Sensitivity: {F.SENSITIVITY_KEYS[key]}", F.sensitivity(good, key),
+               "Mean over seeds with its 95% Student-t confidence interval.")
+    shots = _snapshots(good)
+    if shots:
+        parts.append("<h2>Scene snapshots</h2>" + "".join(
+            f'<figure class=snap>{_img(data, name)}<figcaption>{html.escape(name)}</figcaption></figure>'
+            for name, data in shots))
+    failed = [r for r in rows if r.get("status") == "failed"]
+    if failed:
+        parts.append("<h2>Failed runs</h2>" + _table(["run", "error"], [[r["id"], r.get("error")] for r in failed]))
+    parts.append("<h2>Inputs</h2>" + _table(
+        ["path", "kind", "runs", "version", "git commit", "date"],
+        [[s["path"], s["kind"], s["runs"], s.get("version") or "—", s.get("git_commit") or "—", s.get("date") or "—"]
+         for s in sources]))
+
+    stamp = _dt.datetime.now().strftime("%Y-%m-%d %H:%M")
+    page = (f"<!DOCTYPE html><html lang=en><head><meta charset=utf-8><title>testbed report</title>"
+            f'<link rel="icon" href="data:,"><style>{STYLE}</style></head><body>'
+            f"<h1>testbed report</h1><p class=note>{len(rows)} runs ({len(good)} finished), written {stamp}</p>"
+            + "".join(parts) + "</body></html>\n")
+    write_atomic(out / "index.html", page)
+    return out / "index.html"

@@ -1,0 +1,135 @@
+"""What one robot senses and believes, per perception mode.
+
+RealisticSensing: encoders -> noisy wheel odometry -> EKF predict; camera frames -> depth
+and RGB noise -> KISS-ICP on the depth cloud -> EKF update; targets found by colour in the
+noisy RGB-D. The robot believes the EKF pose. IdealSensing (the ablation): the true pose,
+clean images, targets from the segmentation mask."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from testbed.perception.detection import Detection, ideal_detections
+from testbed.sensors.camera_model import T_robot_camera, depth_to_points_robot
+
+ICP_STRIDE = 2   # every second pixel: ~2,500 points a 128x96 frame, plenty for registration
+
+
+@dataclass
+class Seen:
+    """One processed camera frame, as the robot has it."""
+    rgb: np.ndarray
+    depth: np.ndarray          # metres, NaN invalid, own body removed
+    detections: list[Detection]
+    targets: np.ndarray        # bool HxW: pixels of detected targets
+    teammates: np.ndarray      # bool HxW: pixels believed to be teammates
+
+
+class IdealSensing:
+    def __init__(self, robot, episode):
+        self.robot, self.ep = robot, episode
+        self.track = {"true": [], "ekf": [], "odom": [], "icp": []}
+
+    def control_tick(self, dt: float):
+        pose = self.robot.true_pose()
+        return pose, np.zeros((3, 3))
+
+    def camera(self, frame, eye, agent) -> Seen:
+        ep = self.ep
+        seg = frame.seg
+        depth = np.where(seg == self.robot.body, np.nan, frame.depth)
+        dets = ideal_detections(seg, ep.world.target_ids, ep.world.target_labels, ep.world.target_positions(),
+                                ep.carry.on_floor(), eye, ep.cfg.perception.detect_range_m)
+        return Seen(frame.rgb, depth, dets, np.isin(seg, ep.target_ids), np.isin(seg, ep.robot_ids))
+
+    def ate(self) -> dict:
+        return {}
+
+
+class RealisticSensing:
+    def __init__(self, robot, episode, index: int, rng: np.random.Generator, detector):
+        from testbed.estimation.icp import Localizer
+        from testbed.sensors.depth_noise import DepthNoise
+        from testbed.sensors.odometry import WheelOdometry
+        from testbed.sensors.rgb_noise import RgbNoise
+
+        cfg = episode.cfg
+        self.robot, self.ep, self.cfg = robot, episode, cfg
+        s = robot.spec
+        start = np.array(robot.true_pose())   # the start pose is known; from here on, estimated
+        r_odom, r_depth, r_rgb = rng.spawn(3)
+        self.odom = WheelOdometry(s.wheel_radius * s.scale, s.track * s.scale, cfg.sensors.encoder_ticks_per_rev,
+                                  cfg.noise, r_odom, pose0=tuple(start))
+        self.loc = Localizer(cfg.estimation, pose0=tuple(start), threads=cfg.run.threads)
+        cam = cfg.sensors.camera
+        K = episode.camera.K
+        self.K = K
+        self.depth_noise = DepthNoise(cfg.sensors.depth_noise, K, cfg.noise.scale, r_depth,
+                                      min_range_m=cam.min_range_m, max_range_m=cam.max_range_m)
+        self.rgb_noise = RgbNoise(cfg.sensors.rgb_noise, cfg.noise.scale, r_rgb)
+        self.T_robot_cam = T_robot_camera(robot.cam_x, robot.cam_z)
+        self.detector = detector
+        self.last_wheels = np.array(robot.wheel_angles())
+        self.track = {"true": [], "ekf": [], "odom": [], "icp": []}
+
+    def control_tick(self, dt: float):
+        wheels = np.array(self.robot.wheel_angles())
+        dl, dr = wheels - self.last_wheels
+        self.last_wheels = wheels
+        st = self.odom.step(dl, dr, dt)
+        self.loc.odom_tick(st.delta, st.cov)
+        self._record()
+        return tuple(self.loc.pose_ekf), self.loc.cov
+
+    def _record(self) -> None:
+        self.track["true"].append(self.robot.true_pose()[:2])
+        self.track["ekf"].append(self.loc.pose_ekf[:2].copy())
+        self.track["odom"].append(self.loc.pose_odom[:2].copy())
+        self.track["icp"].append(self.loc.pose_icp[:2].copy())
+
+    def camera(self, frame, eye, agent) -> Seen:
+        # a calibrated self-mask: the robot knows which pixels its own body covers
+        clean = np.where(frame.seg == self.robot.body, np.nan, frame.depth)
+        depth = self.depth_noise.apply(clean)
+        rgb = self.rgb_noise.apply(frame.rgb)
+        self.loc.camera_frame(depth_to_points_robot(depth, self.K, self.T_robot_cam, stride=ICP_STRIDE))
+        pose = tuple(self.loc.pose_ekf)
+        agent.pose, agent.cov = pose, self.loc.cov
+        dets, targets = self.detector.detect(rgb, depth, self.K, pose, self.robot.cam_x, self.robot.cam_z,
+                                             target_size=self.cfg.world.targets.size)
+        dets = [d for d in dets if not agent_in_depot(agent, d.xyz)]
+        return Seen(rgb, depth, dets, targets, self._teammate_pixels(depth, pose, agent))
+
+    def _teammate_pixels(self, depth, pose, agent) -> np.ndarray:
+        """Pixels whose point lies near a teammate's last known position."""
+        mates = [m.xy for j, m in agent.know.teammates.items() if j != agent.id]
+        mask = np.zeros(depth.shape, bool)
+        if not mates:
+            return mask
+        from testbed.sensors.camera_model import pixel_grid, se2_matrix
+
+        xn, yn = pixel_grid(self.K)
+        ok = np.isfinite(depth)
+        d = np.where(ok, depth, 0.0)
+        pts_cam = np.stack([xn * d, yn * d, d], axis=-1)
+        T = se2_matrix(*pose) @ self.T_robot_cam
+        pts = pts_cam @ T[:3, :3].T + T[:3, 3]
+        radius = self.cfg.robot.radius + 0.2
+        for mx, my in mates:
+            mask |= ok & (np.hypot(pts[..., 0] - mx, pts[..., 1] - my) < radius)
+        return mask
+
+    def ate(self) -> dict:
+        from testbed.estimation.ate import ate_rmse
+
+        true = np.array(self.track["true"])
+        if len(true) == 0:
+            return {}
+        return {k: float(ate_rmse(true, np.array(self.track[k]))) for k in ("ekf", "odom", "icp")}
+
+
+def agent_in_depot(agent, xyz) -> bool:
+    """Boxes already in the depot are delivered: not targets to fetch."""
+    x0, y0, x1, y1 = agent.depot
+    return x0 - 0.3 <= xyz[0] <= x1 + 0.3 and y0 - 0.3 <= xyz[1] <= y1 + 0.3

@@ -1,0 +1,223 @@
+"""ICP front end and Localizer on synthetic depth clouds ray-cast in numpy (no simulator)."""
+import math
+
+import numpy as np
+import pytest
+
+from testbed.estimation.icp import IcpFrontEnd, Localizer, normal_scatter
+from testbed.estimation.settings import EstimationConfig
+from testbed.sensors.camera_model import (Intrinsics, T_robot_camera, depth_to_points_robot,
+                                          pixel_grid)
+from testbed.sensors.depth_noise import DepthNoise
+from testbed.sensors.odometry import compose
+from testbed.sensors.settings import DepthNoiseConfig
+
+AXLE_Z = 0.08          # robot frame origin above the ground (diffbot: base at the wheel axle)
+CAM = (0.22, 0.32)     # camera x, z in the robot frame
+K = Intrinsics.from_fov(128, 96, 80.0)
+T_RC = T_robot_camera(*CAM)
+
+
+def box(x0, y0, x1, y1, h):
+    return (x0, y0, 0.0), (x1, y1, h)
+
+
+def room():
+    """10 x 8 m room: walls, a central island, corner boxes, a shelf and a pillar. The loop
+    of ellipse_poses() runs in the free ring around the island."""
+    b = [box(-0.1, -0.1, 10.1, 0.0, 2.5), box(-0.1, 8.0, 10.1, 8.1, 2.5),
+         box(-0.1, 0.0, 0.0, 8.0, 2.5), box(10.0, 0.0, 10.1, 8.0, 2.5),
+         box(4.2, 3.4, 5.8, 4.6, 1.0), box(0.5, 0.5, 1.2, 1.0, 0.8),
+         box(8.6, 6.8, 9.4, 7.5, 2.0), box(8.8, 0.6, 9.4, 1.4, 2.0),
+         box(0.6, 6.6, 1.4, 7.4, 1.5), box(3.0, 7.3, 7.0, 7.8, 2.0), box(3.2, 4.9, 3.5, 5.2, 2.0)]
+    return np.array([lo for lo, _ in b]), np.array([hi for _, hi in b])
+
+
+def ellipse_poses(n, step=0.05, a=2.8, b=2.0, centre=(5.0, 4.0)):
+    """n + 1 true poses about `step` metres apart on an anticlockwise ellipse, heading along
+    the path; starts at the bottom of the ellipse heading +x."""
+    phi = [-math.pi / 2]
+    for _ in range(n):
+        speed = math.hypot(a * math.sin(phi[-1]), b * math.cos(phi[-1]))
+        phi.append(phi[-1] + step / speed)
+    phi = np.array(phi)
+    x, y = centre[0] + a * np.cos(phi), centre[1] + b * np.sin(phi)
+    th = np.arctan2(b * np.cos(phi), -a * np.sin(phi))
+    return np.stack([x, y, th], axis=1)
+
+
+def corridor():
+    """Two long parallel walls: forward motion is unobservable."""
+    b = [box(-50, 1.5, 50, 1.6, 2.5), box(-50, -1.6, 50, -1.5, 2.5)]
+    return np.array([lo for lo, _ in b]), np.array([hi for _, hi in b])
+
+
+def render_depth(pose, boxes, floor=True):
+    """Metric depth image (NaN where nothing is hit) seen from robot pose (x, y, theta)."""
+    lo, hi = boxes
+    xn, yn = pixel_grid(K)
+    d_opt = np.stack([xn.ravel(), yn.ravel(), np.ones(xn.size)], axis=1)
+    c, s = math.cos(pose[2]), math.sin(pose[2])
+    R_wr = np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])
+    d = d_opt @ (R_wr @ T_RC[:3, :3]).T          # ray directions, depth = t
+    o = np.array([pose[0], pose[1], AXLE_Z]) + R_wr @ T_RC[:3, 3]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        inv = 1.0 / d[:, None, :]
+        t1, t2 = (lo[None] - o) * inv, (hi[None] - o) * inv
+        tmin = np.fmax.reduce(np.fmin(t1, t2), axis=2)
+        tmax = np.fmin.reduce(np.fmax(t1, t2), axis=2)
+    hit = (tmax >= tmin) & (tmin > 0)
+    t = np.where(hit, tmin, np.inf).min(axis=1)
+    if floor:
+        with np.errstate(divide="ignore"):
+            tf = np.where(d[:, 2] < 0, -o[2] / d[:, 2], np.inf)
+        t = np.minimum(t, tf)
+    t[~np.isfinite(t)] = np.nan
+    return t.reshape(K.height, K.width).astype(np.float32)
+
+
+def cloud(pose, boxes=None, noise=None, stride=2):
+    depth = render_depth(pose, room() if boxes is None else boxes)
+    if noise is not None:
+        depth = noise.apply(depth)
+    return depth_to_points_robot(depth, K, T_RC, stride=stride)
+
+
+def rel(a, b):
+    """b in the frame of a."""
+    c, s = math.cos(a[2]), math.sin(a[2])
+    dx, dy = b[0] - a[0], b[1] - a[1]
+    dth = (b[2] - a[2] + math.pi) % (2 * math.pi) - math.pi
+    return np.array([c * dx + s * dy, -s * dx + c * dy, dth])
+
+
+def test_synthetic_cloud_looks_right():
+    pts = cloud((2.0, 4.0, 0.0))
+    assert 2000 < len(pts) < 4000
+    assert abs(pts[:, 2].min() + AXLE_Z) < 1e-6       # the floor, seen from the axle
+    assert np.mean(np.abs(pts[:, 2] + AXLE_Z) < 1e-6) > 0.2
+
+
+@pytest.mark.parametrize("noisy", [False, True])
+def test_recovers_known_se2_motion(noisy):
+    cfg = EstimationConfig()
+    fe = IcpFrontEnd(cfg)
+    noise = (DepthNoise(DepthNoiseConfig(), K, 1.0, np.random.default_rng(0), 0.3, 8.0)
+             if noisy else None)
+    a = np.array([2.0, 3.0, 0.3])
+    true_delta = np.array([0.30, 0.03, 0.10])
+    b = compose(a, true_delta)
+    r0 = fe.register(cloud(a, noise=noise), np.zeros(3))
+    assert not r0.ok and r0.reason == "first_frame"
+    prior = true_delta + np.array([0.06, -0.04, 0.03])  # a poor odometry prior
+    r1 = fe.register(cloud(b, noise=noise), prior)
+    assert r1.ok, r1.reason
+    assert np.linalg.norm(r1.delta[:2] - true_delta[:2]) < 0.03
+    assert abs(r1.delta[2] - true_delta[2]) < 0.01
+    assert np.allclose(r1.pose, true_delta, atol=0.03)  # ICP frame = pose at the start
+    assert r1.cov.shape == (3, 3) and np.all(np.linalg.eigvalsh(r1.cov_delta) > 0)
+
+
+def test_corridor_is_degenerate():
+    cfg = EstimationConfig()
+    fe = IcpFrontEnd(cfg)
+    a = np.array([0.0, 0.0, 0.0])
+    fe.register(cloud(a, corridor()), np.zeros(3))
+    prior = np.array([0.25, 0.0, 0.0])
+    r = fe.register(cloud(compose(a, prior), corridor()), prior)
+    assert not r.ok and r.reason == "degenerate"
+    assert r.ratio < cfg.degeneracy_ratio
+    # along the corridor the front end follows the prior instead of sliding
+    assert abs(fe.pose[0] - 0.25) < 1e-4
+
+
+def test_room_is_not_degenerate():
+    pts = IcpFrontEnd(EstimationConfig()).preprocess(cloud((5.0, 4.0, 0.7)))
+    M = normal_scatter(pts[:, :2], 0.1, 8)
+    w = np.linalg.eigvalsh(M)
+    assert w[0] / w[1] > 0.1
+
+
+def test_too_few_empty_nan_inputs_do_not_crash():
+    fe = IcpFrontEnd(EstimationConfig())
+    pts = cloud((2.0, 3.0, 0.0))
+    assert fe.register(pts[:50], np.zeros(3)).reason == "too_few_points"
+    assert fe.register(np.zeros((0, 3)), np.zeros(3)).ok is False
+    assert fe.register(np.full((500, 3), np.nan), np.zeros(3)).ok is False
+    assert fe.register(np.full((500, 3), np.inf), np.zeros(3)).ok is False
+    assert fe.register(np.zeros((7,)), np.zeros(3)).ok is False  # malformed
+    # skipped frames follow the prior
+    fe.register(np.zeros((0, 3)), np.array([0.1, 0.0, 0.0]))
+    assert abs(fe.pose[0] - 0.1) < 1e-9
+
+
+def test_kiss_icp_exception_is_caught(monkeypatch):
+    fe = IcpFrontEnd(EstimationConfig())
+
+    def boom(*a, **k):
+        raise RuntimeError("boom")
+    monkeypatch.setattr(fe.icp, "register_frame", boom)
+    r = fe.register(cloud((2.0, 3.0, 0.0)), np.array([0.1, 0.0, 0.0]))
+    assert not r.ok and r.reason.startswith("icp_error")
+    assert fe.pose == pytest.approx([0.1, 0.0, 0.0])
+
+    def nan_pose(*a, **k):
+        fe.icp.last_pose = np.full((4, 4), np.nan)
+    monkeypatch.setattr(fe.icp, "register_frame", nan_pose)
+    r = fe.register(cloud((2.0, 3.0, 0.0)), np.array([0.1, 0.0, 0.0]))
+    assert not r.ok and r.reason.startswith("icp_error")
+    assert fe.pose == pytest.approx([0.2, 0.0, 0.0])
+
+
+def _drive(cfg, frames, odom_bias, boxes=None):
+    """Drive the room loop at 10 Hz odometry / 2 Hz camera; the odometry turns a little too
+    much every tick (systematic error)."""
+    P = ellipse_poses(5 * frames, 0.05)
+    loc = Localizer(cfg, pose0=P[0])
+    Q = np.diag([1e-5, 1e-5, 2e-5])  # honest about the bias: 4.5 mrad per tick
+    for k in range(1, len(P)):
+        loc.odom_tick(rel(P[k - 1], P[k]) + np.array([0.0, 0.0, odom_bias]), Q)
+        if k % 5 == 0:
+            loc.camera_frame(cloud(P[k], boxes))
+    return loc, P[-1]
+
+
+def test_localizer_corrects_odometry_drift():
+    loc, true = _drive(EstimationConfig(), 12, odom_bias=0.004)
+    c = loc.counters
+    assert c.frames == 12 and c.accepted >= 9, c
+    err_odom = np.linalg.norm(loc.pose_odom[:2] - true[:2])
+    err_ekf = np.linalg.norm(loc.pose_ekf[:2] - true[:2])
+    assert err_odom > 0.2
+    # The filter has no bias state: part of the bias stays, but most is corrected.
+    assert err_ekf < 0.6 * err_odom
+    assert abs(loc.pose_ekf[2] - true[2]) < 0.1 < abs(loc.pose_odom[2] - true[2])
+    assert np.linalg.norm(loc.pose_icp[:2] - true[:2]) < 0.1
+
+
+@pytest.mark.parametrize("mode", ["relative", "absolute"])
+def test_localizer_modes_track_the_loop(mode):
+    loc, true = _drive(EstimationConfig(icp_update=mode), 8, odom_bias=0.004)
+    assert loc.counters.accepted >= 6
+    assert np.linalg.norm(loc.pose_ekf[:2] - true[:2]) < 0.1
+    err_odom = np.linalg.norm(loc.pose_odom[:2] - true[:2])
+    assert np.linalg.norm(loc.pose_ekf[:2] - true[:2]) < err_odom
+
+
+def test_localizer_counts_degenerate_frames_in_corridor():
+    P = np.array([[0.25 * k, 0.0, 0.0] for k in range(6)])
+    loc = Localizer(EstimationConfig(), pose0=P[0])
+    for k in range(1, len(P)):
+        loc.odom_tick(rel(P[k - 1], P[k]), np.diag([1e-5, 1e-5, 1e-6]))
+        loc.camera_frame(cloud(P[k], corridor()))
+    assert loc.counters.degenerate >= 4 and loc.counters.accepted == 0
+    assert np.allclose(loc.pose_ekf, P[-1], atol=1e-6)  # odometry alone, here exact
+
+
+def test_localizer_without_icp_is_dead_reckoning():
+    loc = Localizer(EstimationConfig(icp_enabled=False), pose0=(1.0, 2.0, 0.3))
+    for _ in range(10):
+        loc.odom_tick((0.1, 0.0, 0.05), np.diag([1e-4, 1e-4, 1e-4]))
+    assert loc.camera_frame(cloud((1.0, 2.0, 0.3))) is None
+    assert np.allclose(loc.pose_ekf, loc.pose_odom)
+    assert loc.cov[0, 0] > 1e-4

@@ -1,0 +1,189 @@
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+import torch.nn.functional as F
+
+from testbed.perception import pidinet
+from testbed.perception.pidinet import (
+    EdgeDetector,
+    MissingWeightsError,
+    PDConv,
+    build_pidinet,
+    load_official,
+    pidinet_loss,
+)
+
+OFFICIAL_DIR = Path(__file__).resolve().parents[2] / "shared" / "pidinet"
+OFFICIAL = {
+    "tiny": "table5_pidinet-tiny.pth",
+    "tiny-l": "table5_pidinet-tiny-l.pth",
+    "full": "table5_pidinet.pth",
+}
+
+# 3x3 neighbours as (dy, dx), row-major; the ring in clockwise order starting top-left.
+OFFSETS = [(dy, dx) for dy in (-1, 0, 1) for dx in (-1, 0, 1)]
+CLOCKWISE = [0, 1, 2, 5, 8, 7, 6, 3]
+
+
+def _shift(x, dy, dx, pad=2):
+    """x[..., i+dy, j+dx] with zero padding."""
+    h, w = x.shape[-2:]
+    xp = F.pad(x, (pad, pad, pad, pad))
+    return xp[..., pad + dy: pad + dy + h, pad + dx: pad + dx + w]
+
+
+def _apply(w_k, image, groups):
+    """Contribution of one kernel tap w_k (out, in/groups) applied to an image."""
+    if groups == 1:
+        return torch.einsum("oi,nihw->nohw", w_k, image)
+    return w_k[:, 0].view(1, -1, 1, 1) * image
+
+
+def _pixel_difference(pdc, x, w, groups):
+    """The PDC computed straight from its definition as sums of weighted differences."""
+    y = 0
+    if pdc == "cv":
+        for k, (dy, dx) in enumerate(OFFSETS):
+            y = y + _apply(w[:, :, k // 3, k % 3], _shift(x, dy, dx), groups)
+    elif pdc == "cd":  # neighbour minus centre
+        for k, (dy, dx) in enumerate(OFFSETS):
+            y = y + _apply(w[:, :, k // 3, k % 3], _shift(x, dy, dx) - x, groups)
+    elif pdc == "ad":  # neighbour minus its clockwise successor on the ring
+        for j, nxt in zip(CLOCKWISE, CLOCKWISE[1:] + CLOCKWISE[:1]):
+            diff = _shift(x, *OFFSETS[j]) - _shift(x, *OFFSETS[nxt])
+            y = y + _apply(w[:, :, j // 3, j % 3], diff, groups)
+    elif pdc == "rd":  # pixel at distance 2 minus pixel at distance 1, per direction
+        directions = [o for o in OFFSETS if o != (0, 0)]
+        for k, (dy, dx) in enumerate(directions, 1):  # flat weights 1..8
+            diff = _shift(x, 2 * dy, 2 * dx) - _shift(x, dy, dx)
+            y = y + _apply(w[:, :, k // 3, k % 3], diff, groups)
+    return y
+
+
+@pytest.mark.parametrize("pdc", ["cd", "ad", "rd", "cv"])
+@pytest.mark.parametrize("cin,cout,groups", [(3, 5, 1), (6, 6, 6)])
+def test_pdc_and_plain_conv_match_definition(pdc, cin, cout, groups):
+    torch.manual_seed(0)
+    conv = PDConv(pdc, cin, cout, groups=groups)
+    x = torch.randn(2, cin, 17, 13)
+    with torch.no_grad():
+        y_pdc = conv(x)
+        plain = conv.to_plain()
+        y_plain = plain(x)
+        y_def = _pixel_difference(pdc, x, conv.weight, groups)
+    assert plain.kernel_size == ((5, 5) if pdc == "rd" else (3, 3))
+    torch.testing.assert_close(y_pdc, y_def, atol=1e-5, rtol=0)
+    torch.testing.assert_close(y_plain, y_pdc, atol=1e-5, rtol=0)
+
+
+def test_unknown_types_rejected():
+    with pytest.raises(ValueError):
+        PDConv("xx", 3, 3)
+    with pytest.raises(ValueError):
+        build_pidinet("huge")
+
+
+@pytest.mark.parametrize("variant", sorted(pidinet.VARIANTS))
+def test_converted_model_matches(variant):
+    torch.manual_seed(1)
+    model = build_pidinet(variant).eval()
+    plain = model.convert()
+    assert not any(isinstance(m, PDConv) for m in plain.modules())
+    x = torch.randn(2, 3, 64, 48)
+    with torch.no_grad():
+        outputs, plain_outputs = model(x), plain(x)
+    assert len(outputs) == 5
+    for a, b in zip(outputs, plain_outputs):
+        assert a.shape == (2, 1, 64, 48)
+        torch.testing.assert_close(b, a, atol=1e-5, rtol=0)
+
+
+@pytest.mark.parametrize("variant,count", [("tiny", 84_477), ("tiny-l", 73_369),
+                                           ("full", 710_149)])
+def test_parameter_counts(variant, count):
+    assert sum(p.numel() for p in build_pidinet(variant).parameters()) == count
+
+
+def _step_image(size=64):
+    img = np.full((1, size, size, 3), 40, np.uint8)
+    img[:, :, size // 2:] = 210
+    return img
+
+
+@pytest.mark.parametrize("variant", sorted(OFFICIAL))
+def test_official_checkpoints_load_and_detect_step_edge(variant):
+    path = OFFICIAL_DIR / OFFICIAL[variant]
+    if not path.is_file():
+        pytest.skip(f"official checkpoint {path} not available")
+    load_official(path, variant)  # strict=True inside
+    edges = EdgeDetector(variant, weights=path).predict(_step_image())[0]
+    assert edges.dtype == np.float32 and edges.shape == (64, 64)
+    assert edges.min() >= 0 and edges.max() <= 1
+    interior = slice(8, 56)
+    step = edges[interior, 30:34].mean()
+    flat = np.r_[edges[interior, 8:24].ravel(), edges[interior, 40:56].ravel()]
+    assert step > 0.5 and flat.mean() < 0.1
+
+
+def test_edge_detector_matches_model_and_batches():
+    torch.manual_seed(2)
+    model = build_pidinet("tiny").eval()
+    detector = EdgeDetector("tiny", weights=model.state_dict(), threads=2)
+    rgb = np.random.default_rng(0).integers(0, 256, (3, 32, 40, 3), dtype=np.uint8)
+    edges = detector.predict(rgb)
+    assert edges.dtype == np.float32 and edges.shape == (3, 32, 40)
+    mean = torch.tensor(pidinet.IMAGENET_MEAN).view(1, 3, 1, 1)
+    std = torch.tensor(pidinet.IMAGENET_STD).view(1, 3, 1, 1)
+    x = (torch.from_numpy(rgb).permute(0, 3, 1, 2).float() / 255 - mean) / std
+    with torch.no_grad():
+        expected = model(x)[-1][:, 0].numpy()
+    np.testing.assert_allclose(edges, expected, atol=1e-5)
+    np.testing.assert_allclose(detector.predict(rgb[1:2])[0], edges[1], atol=1e-5)
+    with pytest.raises(ValueError):
+        detector.predict(rgb.astype(np.float32))
+
+
+def test_missing_shipped_weights(monkeypatch):
+    monkeypatch.setattr(pidinet, "shipped_weights_name", lambda variant: "absent.pt")
+    with pytest.raises(MissingWeightsError, match="absent.pt") as err:
+        EdgeDetector("tiny")
+    assert isinstance(err.value, FileNotFoundError)
+
+
+def test_loss_weights_by_hand():
+    target = torch.tensor([1.0, 0.0, 0.0, 0.5]).view(1, 1, 2, 2)
+    outputs = [torch.full((1, 1, 2, 2), 0.5) for _ in range(5)]
+    # N+ = 1, N- = 2, N = 3; the 0.5 pixel is uncertain
+    expected = 5 * math.log(2) * (2 / 3 + 2 * 1.1 * 1 / 3)
+    assert pidinet_loss(outputs, target).item() == pytest.approx(expected, rel=1e-6)
+    assert pidinet_loss(outputs, target.view(1, 2, 2)).item() == pytest.approx(expected, rel=1e-6)
+
+
+def test_loss_ignores_uncertain_pixels():
+    torch.manual_seed(3)
+    target = (torch.rand(2, 1, 16, 16) > 0.8).float()
+    target[:, :, :4] = 0.3  # uncertain by value
+    ignore = torch.zeros_like(target, dtype=torch.bool)
+    ignore[:, :, -4:] = True  # uncertain by mask
+    uncertain = (target == 0.3) | ignore
+    logits = torch.randn(5, 2, 1, 16, 16, requires_grad=True)
+    loss = pidinet_loss(list(torch.sigmoid(logits)), target, ignore=ignore)
+    loss.backward()
+    assert loss.item() > 0
+    grad = logits.grad.abs()
+    assert torch.all(grad[:, uncertain] == 0)
+    assert torch.all(grad[:, ~uncertain] > 0)
+
+
+def test_training_step_gives_finite_gradients():
+    torch.manual_seed(4)
+    model = build_pidinet("tiny").train()
+    target = (torch.rand(2, 1, 32, 32) > 0.9).float()
+    loss = pidinet_loss(model(torch.randn(2, 3, 32, 32)), target)
+    loss.backward()
+    grads = [p.grad for p in model.parameters()]
+    assert all(g is not None and torch.isfinite(g).all() for g in grads)
+    assert model.block1_1.conv1.weight.grad.abs().sum() > 0

@@ -1,0 +1,130 @@
+"""`testbed report`: a self-contained page from sweep and run folders, rendered by a real
+browser when one is installed; the paper table and the sensitivity figures from plain rows."""
+import re
+import shutil
+import subprocess
+import sys
+
+import pytest
+
+from test_sweep import SPEC, shared_sweep
+from testbed.config import ConfigError
+from testbed.report import figures as F
+from testbed.report import html
+
+CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
+
+
+@pytest.fixture(scope="module")
+def report(tmp_path_factory):
+    out, _ = shared_sweep(tmp_path_factory)
+    page = html.build([out], tmp_path_factory.mktemp("report"))
+    return out, page
+
+
+def test_page_is_self_contained(report):
+    _, page = report
+    text = page.read_text()
+    imgs = re.findall(r"<img [^>]*>", text)
+    assert len(imgs) >= 4  # bars, trajectories, progress, sensitivity to team size
+    assert all('src="data:image/png;base64,' in i for i in imgs)
+    assert "<script" not in text and "http://" not in text and "https://" not in text
+    for name in ("bars", "trajectories", "progress", "sensitivity_robots"):
+        assert (page.parent / f"{name}.png").stat().st_size > 1000, name
+    assert "Beside the paper" in text and "858.6" in text
+    assert not list(page.parent.glob("*.part*"))  # written atomically
+
+
+def test_run_folders_several_inputs_and_snapshots(report, tmp_path):
+    out, _ = report
+    run = next((out / "runs").iterdir())
+    copy = tmp_path / "one-run"
+    shutil.copytree(run, copy)
+    shutil.copy(out / "runs" / run.name / "trajectories.png", copy / "scene_0001.png")
+    page = html.build([copy], tmp_path / "single")
+    assert "Scene snapshots" in page.read_text() and "scene_0001.png" in page.read_text()
+    both = html.build([out, copy], tmp_path / "both")
+    assert "9 runs" in both.read_text()
+
+
+def test_report_cli(report, tmp_path):
+    out, _ = report
+    r = subprocess.run([sys.executable, "-m", "testbed", "report", str(out), "--out", str(tmp_path / "r")],
+                       capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    assert (tmp_path / "r" / "index.html").is_file() and "index.html" in r.stdout
+    r = subprocess.run([sys.executable, "-m", "testbed", "report", str(tmp_path)], capture_output=True, text=True)
+    assert r.returncode == 2 and r.stderr.strip().count("\n") == 0 and "neither a run folder" in r.stderr
+
+
+def test_reproduce_runs_preset_and_prints_table(report, monkeypatch):
+    from testbed.experiments import reproduce
+    from testbed.experiments import sweep as sw
+
+    out, _ = report
+    monkeypatch.setattr(sw, "preset", lambda name: sw.parse_spec(SPEC))  # the tiny sweep, already run
+    summary, page, table = reproduce.reproduce(out, progress=False)
+    assert summary["skipped"] == 8 and page == out / "report" / "index.html" and page.is_file()
+    assert table.splitlines()[0].split()[:3] == ["robots", "metric", "paper"] and "205.2" in table
+
+
+def test_not_a_result_folder(tmp_path):
+    with pytest.raises(ConfigError, match="neither a run folder"):
+        html.load_rows([tmp_path])
+
+
+@pytest.mark.skipif(CHROMIUM is None, reason="chromium not installed (apt-get install chromium)")
+def test_chromium_renders_every_image(report, tmp_path):
+    _, page = report
+    # a copy with a probe that marks each image once the page has loaded (the page has no script)
+    probe = ("<script>addEventListener('load',()=>{for(const i of document.images)"
+             "i.dataset.ok=String(i.complete&&i.naturalWidth>0)})</script></body>")
+    check = tmp_path / "check.html"
+    check.write_text(page.read_text().replace("</body>", probe))
+    r = subprocess.run([CHROMIUM, "--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
+                        "--disable-background-networking", "--disable-component-update", "--disable-sync",
+                        f"--user-data-dir={tmp_path / 'profile'}", "--enable-logging=stderr", "--v=0",
+                        "--dump-dom", check.as_uri()], capture_output=True, text=True, timeout=120)
+    imgs = re.findall(r"<img [^>]*>", r.stdout)
+    assert len(imgs) >= 4, r.stderr[-2000:]
+    assert all('data-ok="true"' in i for i in imgs)
+    console = [line for line in r.stderr.splitlines() if ":CONSOLE" in line or "Uncaught" in line]
+    assert not console, console
+
+
+def _rows():
+    """Synthetic finished runs: semantic/raw x 4/6 robots x noise 0.5/1/2 x 3 seeds."""
+    rows = []
+    for mode, bits, steps in (("semantic", 5e6, 300), ("raw", 4e8, 700)):
+        for n in (4, 6):
+            for scale in (0.5, 1.0, 2.0):
+                for seed in range(3):
+                    rows.append({"status": "ok", "mode": mode, "robots": n, "seed": seed, "world": "warehouse",
+                                 "noise.scale": scale, "comm_bits": bits * n * scale + seed,
+                                 "steps": steps + 10 * seed, "distance_m": 2000.0 + n + seed,
+                                 "targets_delivered": 12, "targets_total": 12})
+    return rows
+
+
+def test_paper_table_medians_and_ratios():
+    table = F.paper_table(_rows())
+    comm4 = next(r for r in table if r["robots"] == 4 and r["metric"].startswith("communication"))
+    # held at noise.scale=1 (the default), median over the three seeds
+    assert comm4["ours_semantic"] == pytest.approx(20.000001) and comm4["ours_raw"] == pytest.approx(1600.000001)
+    assert comm4["ours_ratio"] == pytest.approx(80, rel=1e-6) and comm4["paper_ratio"] == pytest.approx(205.2 / 5.4)
+    assert comm4["seeds"] == 3
+    text = F.paper_table_text(_rows())
+    assert "858.6" in text and "80.00x" in text
+
+
+def test_sensitivity_and_bars_from_rows():
+    rows = _rows()
+    assert F.sensitivity_keys(rows) == ["noise.scale", "robots"]
+    for key in ("noise.scale", "robots"):
+        fig = F.sensitivity(rows, key)
+        assert fig is not None and len(fig.axes) == 4  # comm, steps, distance, delivered
+    assert F.bars(rows) is not None
+    kept, notes = F.baseline(rows, {"robots"})
+    assert notes == ["noise.scale=1.0"] and len(kept) == len(rows) // 3
+    m, lo, hi = F.mean_ci([1.0, 2.0, 3.0])
+    assert m == 2.0 and lo < 2.0 < hi and hi - m == pytest.approx(2.4841, rel=1e-3)
