@@ -23,6 +23,10 @@ STUCK_DIST_M = 0.3
 BACKOFF_S = 1.5
 MISS_LIMIT = 3
 UNREACHABLE_LIMIT = 5
+SAFETY_HALF_ANGLE = 0.8   # rad either side of the direction of travel
+SAFETY_STOP_M = 0.12      # free range left before the body touches
+SAFETY_SLOW_M = 0.5
+SAFETY_SLOW_V = 0.25
 PICKUP_AT = 0.8          # try a pickup inside this fraction of the reach
 FINAL_APPROACH_M = 1.2
 SKIP_S = 30.0
@@ -64,6 +68,7 @@ class Agent:
         self.history: deque = deque(maxlen=int(STUCK_WINDOW_S * cfg.rates.control_hz) + 2)  # (t, x, y)
         self.backoff_until = -1.0
         self.front_clear = np.inf
+        self.proximity: np.ndarray | None = None   # free range per ray of the ring, this tick
         self.misses = 0
         self.unreachable = 0
         self.skip_until: dict[int, float] = {}   # targets this robot passes over for a while
@@ -239,7 +244,26 @@ class Agent:
     # ------------------------------------------------------------------ control
 
     def control(self, t: float, dt: float) -> tuple[float, float]:
-        """Wheel command (v, w) for this control tick."""
+        """Wheel command (v, w) for this control tick, through the safety layer."""
+        v, w = self._command(t, dt)
+        return self._safe(v), w
+
+    def _safe(self, v: float) -> float:
+        """Slow, then stop, for anything close in the direction of travel (ring sensor)."""
+        if self.proximity is None or v == 0.0:
+            return v
+        from testbed.sensors.proximity import N_RAYS
+        angles = np.linspace(-np.pi, np.pi, N_RAYS, endpoint=False)
+        ahead = 0.0 if v > 0 else np.pi
+        diff = np.abs((angles - ahead + np.pi) % (2 * np.pi) - np.pi)
+        near = float(self.proximity[diff <= SAFETY_HALF_ANGLE].min())
+        if near < SAFETY_STOP_M:
+            return 0.0
+        if near < SAFETY_SLOW_M:
+            return float(np.clip(v, -SAFETY_SLOW_V, SAFETY_SLOW_V))
+        return v
+
+    def _command(self, t: float, dt: float) -> tuple[float, float]:
         if not self.alive:
             return 0.0, 0.0
         self.history.append((t, self.pose[0], self.pose[1]))

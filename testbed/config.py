@@ -102,6 +102,7 @@ class WorldConfig(Section):
     models: list[Model] = []
     targets: TargetSpec = TargetSpec()
     starts: list[Pose2D] = Field([], description="robot start poses; empty: a row next to the depot")
+    textures: bool = Field(True, description="procedural textures on floor, walls and obstacles")
 
     @model_validator(mode="after")
     def _inside(self):

@@ -14,6 +14,8 @@ from testbed.config import Config
 from testbed.coordination.grid import OccupancyGrid
 from testbed.perception.detection import Detection
 from testbed.perception.mapping import ColumnRays
+from testbed.profiling import Profiler
+from testbed.sensors.proximity import ProximityRing
 from testbed.robot.diffdrive import DiffDriveRobot
 from testbed.scene.objects import ObjectTable
 from testbed.sensors.camera import RgbdCamera
@@ -22,6 +24,7 @@ from testbed.sim.world import SimWorld
 from testbed.trace import Trace
 from testbed.types import Status
 
+CARRIED_MASS_KG = 0.02
 DISCOVERY_GATE_M = 1.5   # scoring: a realistic detection this close to a true target found it
 
 
@@ -80,8 +83,11 @@ class Carry:
         c = self.world.client
         robot = self.robots[r]
         tid = self.world.target_ids[best]
-        for j in range(-1, p.getNumJoints(robot.body, physicsClientId=c)):
-            p.setCollisionFilterPair(robot.body, tid, j, -1, 0, physicsClientId=c)
+        # a payload on top collides with nothing and weighs little: its contacts and its load
+        # on the rear caster would make the wheels slip (and the odometry with them)
+        p.setCollisionFilterGroupMask(tid, -1, 0, 0, physicsClientId=c)
+        p.changeDynamics(tid, -1, mass=CARRIED_MASS_KG, localInertiaDiagonal=[CARRIED_MASS_KG * self.size ** 2 / 6] * 3,
+                         physicsClientId=c)
         local = [-0.05, 0.0, robot.spec.payload_z * robot.spec.scale + self.size / 2]
         pos, orn = p.getBasePositionAndOrientation(robot.body, physicsClientId=c)
         R = np.asarray(p.getMatrixFromQuaternion(orn)).reshape(3, 3)
@@ -130,8 +136,8 @@ class Carry:
         p.resetBasePositionAndOrientation(self.world.target_ids[k],
                                           [x - 0.6 * math.cos(th), y - 0.6 * math.sin(th), self.size / 2],
                                           [0, 0, 0, 1], physicsClientId=c)
-        for j in range(-1, p.getNumJoints(self.robots[r].body, physicsClientId=c)):
-            p.setCollisionFilterPair(self.robots[r].body, self.world.target_ids[k], j, -1, 1, physicsClientId=c)
+        p.setCollisionFilterGroupMask(self.world.target_ids[k], -1, 1, 1, physicsClientId=c)
+        p.changeDynamics(self.world.target_ids[k], -1, mass=1.0, physicsClientId=c)
         self.state[k], self.by[k] = "floor", -1
         return k
 
@@ -153,9 +159,12 @@ class Episode:
         self.detector = self._make_detector()
         self._make_radio()
         self.sensing = self._make_sensing()
+        self.proximity = ProximityRing(self.world.client, self.world.target_ids, self.seeds.sensors,
+                                       0.01 * cfg.noise.scale)
         for a, rb in zip(self.agents, self.robots):
             a.pose = rb.true_pose()   # every robot knows where it starts
         self.trace = Trace()
+        self.prof = Profiler(cfg.run.profile)
 
     # ------------------------------------------------------------------ setup
 
@@ -243,15 +252,19 @@ class Episode:
         step = 0
         for step in range(1, cfg.run.max_steps + 1):
             for _ in range(ticks):
-                for a, rb in zip(self.agents, self.robots):
+                ranges = self.proximity.read([rb.true_pose() for rb in self.robots])
+                for a, rb, rg in zip(self.agents, self.robots, ranges):
+                    a.proximity = rg
                     rb.command(*a.control(t, dt))
-                for _ in range(substeps):
-                    for rb in self.robots:
-                        rb.actuate(dt_physics)
-                    self.world.step(1)
+                with self.prof.stage("physics"):
+                    for _ in range(substeps):
+                        for rb in self.robots:
+                            rb.actuate(dt_physics)
+                        self.world.step(1)
                 t += dt
-                for a, sense in zip(self.agents, self.sensing):
-                    a.pose, a.cov = sense.control_tick(dt)
+                with self.prof.stage("ekf"):
+                    for a, sense in zip(self.agents, self.sensing):
+                        a.pose, a.cov = sense.control_tick(dt)
                 xy = np.array([rb.true_pose()[:2] for rb in self.robots])
                 distance += np.hypot(*(xy - prev_xy).T)
                 prev_xy = xy
@@ -260,8 +273,9 @@ class Episode:
                     self._camera_round(t, step, discovered_step)
                 self._act(t, step, delivered_step)
             self._share(t, step)
-            for a in self.agents:
-                a.decide(t)
+            with self.prof.stage("planning"):
+                for a in self.agents:
+                    a.decide(t)
             for i, (a, rb) in enumerate(zip(self.agents, self.robots)):
                 tx, ty, tth = rb.true_pose()
                 true_paths[i].append(np.array([tx, ty]))
@@ -280,6 +294,8 @@ class Episode:
                 break
         wall = time.perf_counter() - wall0
         metrics = self._metrics(step, t, distance, discovered_step, delivered_step, wall)
+        if self.prof.enabled:
+            metrics["profile"] = self.prof.summary()
         self.world.close()
         return EpisodeResult(metrics, self.trace, self.layout,
                              [np.array(pth) for pth in true_paths], [np.array(pth) for pth in est_paths])
@@ -289,10 +305,12 @@ class Episode:
             if not a.alive:
                 continue
             eye, R = rb.camera_eye()
-            frame = self.camera.render(eye, R, t)
+            with self.prof.stage("render"):
+                frame = self.camera.render(eye, R, t)
             seen = sense.camera(frame, eye, a)
             self._score_discovery(seen.detections, step, discovered_step)
-            a.on_frame(seen.depth, seen.detections, t, targets=seen.targets, teammates=seen.teammates)
+            with self.prof.stage("mapping"):
+                a.on_frame(seen.depth, seen.detections, t, targets=seen.targets, teammates=seen.teammates)
             if self.radio is not None:
                 self._feed_talker(i, frame, seen)
 
@@ -318,13 +336,15 @@ class Episode:
             talker.on_frame(seen.rgb, seen.depth)
             return
         static = np.where(seen.targets | seen.teammates, np.nan, seen.depth)
-        prob = gt_edges(frame.seg, frame.depth, self.camera.K).astype(np.float32)
         p = self.cfg.perception
-        mask, origin = edge_bev(prob, static, self.camera.K, a.pose, rb.cam_x, rb.cam_z, p.edge_threshold,
-                                grid=p.edge_grid, cell=p.edge_cell_m)
-        talker.on_edges(bev_cells_to_world(mask, origin, p.edge_cell_m))
-        pts, conf = self.anchors.extract(static, self.camera.K, a.pose, rb.cam_x, rb.cam_z, stride=2)
-        talker.on_anchors(pts, conf)
+        with self.prof.stage("edges"):
+            prob = gt_edges(frame.seg, frame.depth, self.camera.K).astype(np.float32)
+            mask, origin = edge_bev(prob, static, self.camera.K, a.pose, rb.cam_x, rb.cam_z, p.edge_threshold,
+                                    grid=p.edge_grid, cell=p.edge_cell_m)
+            talker.on_edges(bev_cells_to_world(mask, origin, p.edge_cell_m))
+        with self.prof.stage("anchors"):
+            pts, conf = self.anchors.extract(static, self.camera.K, a.pose, rb.cam_x, rb.cam_z, stride=2)
+            talker.on_anchors(pts, conf)
 
     def _act(self, t: float, step: int, delivered_step: list[int]) -> None:
         for i, a in enumerate(self.agents):
@@ -353,17 +373,21 @@ class Episode:
             for a in self.agents:
                 a.take_touched(), a.take_status_news()
             return
-        for a, talker in zip(self.agents, self.talkers):
-            if not a.alive:
-                continue
-            if mode == "raw":
-                talker.step(t, step)
-            else:
-                talker.step(t)
+        with self.prof.stage("events_codec"):
+            for a, talker in zip(self.agents, self.talkers):
+                if not a.alive:
+                    continue
+                if mode == "raw":
+                    talker.step(t, step)
+                else:
+                    talker.step(t)
         positions = np.array([rb.true_pose()[:2] for rb in self.robots])
-        for receiver, sender, msg in self.radio.step(step, positions):
-            if self.agents[receiver].alive:
-                self.fusions[receiver].apply(sender, msg, t)
+        with self.prof.stage("channel"):
+            delivered = self.radio.step(step, positions)
+        with self.prof.stage("fusion"):
+            for receiver, sender, msg in delivered:
+                if self.agents[receiver].alive:
+                    self.fusions[receiver].apply(sender, msg, t)
 
     # ------------------------------------------------------------------ scoring
 

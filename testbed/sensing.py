@@ -39,8 +39,9 @@ class IdealSensing:
         ep = self.ep
         seg = frame.seg
         depth = np.where(seg == self.robot.body, np.nan, frame.depth)
-        dets = ideal_detections(seg, ep.world.target_ids, ep.world.target_labels, ep.world.target_positions(),
-                                ep.carry.on_floor(), eye, ep.cfg.perception.detect_range_m)
+        with ep.prof.stage("detection"):
+            dets = ideal_detections(seg, ep.world.target_ids, ep.world.target_labels, ep.world.target_positions(),
+                                    ep.carry.on_floor(), eye, ep.cfg.perception.detect_range_m)
         return Seen(frame.rgb, depth, dets, np.isin(seg, ep.target_ids), np.isin(seg, ep.robot_ids))
 
     def ate(self) -> dict:
@@ -90,14 +91,18 @@ class RealisticSensing:
 
     def camera(self, frame, eye, agent) -> Seen:
         # a calibrated self-mask: the robot knows which pixels its own body covers
+        prof = self.ep.prof
         clean = np.where(frame.seg == self.robot.body, np.nan, frame.depth)
-        depth = self.depth_noise.apply(clean)
-        rgb = self.rgb_noise.apply(frame.rgb)
-        self.loc.camera_frame(depth_to_points_robot(depth, self.K, self.T_robot_cam, stride=ICP_STRIDE))
+        with prof.stage("noise"):
+            depth = self.depth_noise.apply(clean)
+            rgb = self.rgb_noise.apply(frame.rgb)
+        with prof.stage("icp"):
+            self.loc.camera_frame(depth_to_points_robot(depth, self.K, self.T_robot_cam, stride=ICP_STRIDE))
         pose = tuple(self.loc.pose_ekf)
         agent.pose, agent.cov = pose, self.loc.cov
-        dets, targets = self.detector.detect(rgb, depth, self.K, pose, self.robot.cam_x, self.robot.cam_z,
-                                             target_size=self.cfg.world.targets.size)
+        with prof.stage("detection"):
+            dets, targets = self.detector.detect(rgb, depth, self.K, pose, self.robot.cam_x, self.robot.cam_z,
+                                                 target_size=self.cfg.world.targets.size)
         dets = [d for d in dets if not agent_in_depot(agent, d.xyz)]
         return Seen(rgb, depth, dets, targets, self._teammate_pixels(depth, pose, agent))
 

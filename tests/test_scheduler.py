@@ -58,7 +58,10 @@ def test_budget_priority_and_work_conservation(steps, mode, bmax, queue_bits):
         done.update(tag for _, tag in s.completed)
         step += 1
     dropped = {tag for _, tag, _ in s.dropped}
-    assert not urgent & dropped                               # claims/statuses never dropped
+    if mode == "fifo":                                        # a full FIFO buffer drops at the tail
+        assert {why for _, _, why in s.dropped} <= {"tail-drop"}
+        urgent -= dropped
+    assert not urgent & dropped                               # priority: claims/statuses never dropped
     assert urgent <= done                                      # ... and all got out
     assert done.isdisjoint(dropped)
 
@@ -69,6 +72,14 @@ def test_priority_order_within_a_step():
         s.enqueue(0, fake_packet(i, 0, 50), ev, tag=ev)
     s.schedule(0)
     assert [t for _, t in s.completed] == ["claim", "E1", "E2", "E4", "HB"]
+
+
+def test_fifo_buffer_drops_arrivals_at_the_tail():
+    s = Scheduler(1000 * 8, 1, mode="fifo", queue_bits=2500 * 8)
+    for uid in range(4):
+        s.enqueue(0, fake_packet(uid, Priority.STRUCTURE, 1000), "raw", tag=uid)
+    s.enqueue(0, fake_packet(9, Priority.URGENT, 600), "status", tag=9)   # a claim is not spared
+    assert [(tag, why) for _, tag, why in s.dropped] == [(2, "tail-drop"), (3, "tail-drop"), (9, "tail-drop")]
 
 
 def test_fifo_mode_keeps_arrival_order():

@@ -35,7 +35,7 @@
     <collision><geometry><sphere radius="0.04"/></geometry></collision>
   </link>
   <joint name="front_caster_joint" type="fixed">
-    <parent link="base_link"/><child link="front_caster"/><origin xyz="0.18 0 -0.04"/>
+    <parent link="base_link"/><child link="front_caster"/><origin xyz="0.18 0 -0.035"/>
   </joint>
   <link name="rear_caster">
     <inertial><origin xyz="0 0 0"/><mass value="0.1"/><inertia ixx="0.00010" iyy="0.00010" izz="0.00010" ixy="0" ixz="0" iyz="0"/></inertial>
@@ -43,7 +43,7 @@
     <collision><geometry><sphere radius="0.04"/></geometry></collision>
   </link>
   <joint name="rear_caster_joint" type="fixed">
-    <parent link="base_link"/><child link="rear_caster"/><origin xyz="-0.18 0 -0.04"/>
+    <parent link="base_link"/><child link="rear_caster"/><origin xyz="-0.18 0 -0.035"/>
   </joint>
   <link name="camera_mast">
     <inertial><origin xyz="0 0 0"/><mass value="0.2"/><inertia ixx="0.00050" iyy="0.00050" izz="0.00010" ixy="0" ixz="0" iyz="0"/></inertial>

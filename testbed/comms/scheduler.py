@@ -14,7 +14,8 @@ has not started transmitting; with a queue bound, the oldest packets of the lowe
 first. URGENT packets (claims, statuses, new targets) are never dropped.
 
 FIFO mode (raw baseline): one queue per robot, no priority and no superseding; claims and
-statuses wait behind raw payloads. The queue bound still never drops URGENT packets.
+statuses wait behind raw payloads. With a queue bound it drops at the tail, as a radio's
+transmit buffer does: an arriving packet that does not fit is lost, whatever it carries.
 
 Bits are 8 * len(packet): what crosses the channel.
 """
@@ -104,6 +105,10 @@ class Scheduler:
             key = None
         elif key is None and cls >= Priority.STRUCTURE:
             key = cls
+        if self.mode == "fifo" and self.queue_bits and self.queued_bits(robot) + 8 * len(packet) > self.queue_bits:
+            self.dropped.append((robot, tag, "tail-drop"))
+            self.stats["tail-drop"] += 1
+            return
         packets = split_packet(packet, robot, self._msg_id[robot], self.max_bytes)
         if len(packets) > 1:
             self._msg_id[robot] = (self._msg_id[robot] + 1) & 0xFFFF
@@ -122,7 +127,7 @@ class Scheduler:
 
     def _bound(self, robot: int) -> None:
         """Drop not-started, non-urgent packets (lowest class, oldest first) while over bound."""
-        if not self.queue_bits:
+        if not self.queue_bits or self.mode == "fifo":
             return
         while self.queued_bits(robot) > self.queue_bits:
             victims = [(i.cls, n, q, i) for q in self._q[robot] for n, i in enumerate(q)

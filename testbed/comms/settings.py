@@ -26,7 +26,8 @@ class ChannelConfig(Section):
     blackouts: list[tuple[int, int]] = Field(
         [], description="step windows [a, b] (inclusive) in which nothing is delivered")
     mtu_bytes: int = Field(0, ge=0, description="largest packet; bigger ones are fragmented; 0 = bmax_bits / 8")
-    queue_bits: int = Field(0, ge=0, description="per-robot send queue bound; 0 = unbounded")
+    # a radio's transmit buffer: 1 Mbit holds about seven raw frames
+    queue_bits: int = Field(1_000_000, ge=0, description="per-robot send queue bound; 0 = unbounded")
 
 
 class CommsConfig(Section):

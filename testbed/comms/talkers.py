@@ -23,6 +23,7 @@ from testbed.comms.radio import Radio
 from testbed.sensors.camera_model import Intrinsics
 
 MAX_OBJECTS = 20   # the paper's K
+GOAL_NEWS_M = 2.0  # a goal that moved this far is news
 
 
 def header(agent, radio: Radio, t: float) -> Header:
@@ -50,6 +51,7 @@ class SemanticTalker:
         self._tag = 0
         self._seen_drops = 0
         self.last_post_t = -math.inf
+        self.last_intent = None     # (busy, goal) last told to the team
         self.xy_bits, self.z_bits, self.conf_bits = anchor_layout(p.anchor_bits)
 
     # ------------------------------------------------------------------ inputs
@@ -67,6 +69,14 @@ class SemanticTalker:
     def heard(self, entities) -> None:
         """Entities learned from teammates count as known to the team: no echo."""
         self.trigger.mark_sent(self.last_post_t if self.last_post_t > -math.inf else 0.0, entities)
+
+    def heard_anchors(self, points: np.ndarray) -> None:
+        """Voxels a teammate already sent are known to the team: not worth sending again."""
+        vox = np.floor(points / self.cfg.perception.anchor_voxel_m).astype(np.int64)
+        keys = set(map(tuple, vox))
+        self.sent_voxels |= keys
+        for k in keys:
+            self.pending_anchors.pop(k, None)
 
     # ------------------------------------------------------------------ one step
 
@@ -93,10 +103,21 @@ class SemanticTalker:
             posted = True
         if posted:
             self.last_post_t = t
-        elif t - self.last_post_t >= self.cfg.comms.heartbeat_s - 1e-9:
+        if self._intent_changed() or (not posted and t - self.last_post_t >= self.cfg.comms.heartbeat_s - 1e-9):
             radio.post(a.id, Heartbeat(header(a, radio, t), a.busy(), a.target if a.target is not None else -1,
                                        a.goal), "HB")
+            self.last_intent = (a.busy(), a.goal)
             self.last_post_t = t
+
+    def _intent_changed(self) -> bool:
+        """A new exploration goal or load matters to teammates' choices: tell them."""
+        a = self.agent
+        if self.last_intent is None:
+            return True
+        busy, goal = self.last_intent
+        if busy != a.busy() or (goal is None) != (a.goal is None):
+            return True
+        return goal is not None and math.dist(goal, a.goal) > GOAL_NEWS_M
 
     def structure_change(self) -> float:
         """d(E_t, E_sent): never-sent set cells as a fraction of the mask's cells."""
@@ -159,6 +180,9 @@ class RawTalker:
         self.latest = (rgb, depth)
 
     def heard(self, entities) -> None:
+        pass
+
+    def heard_anchors(self, points) -> None:
         pass
 
     def step(self, t: float, step: int) -> None:

@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 
-MAX_LATERAL_ACCEL = 0.6   # m/s^2
+MAX_LATERAL_ACCEL = 1.5   # m/s^2
 
 
 def wrap(a: float) -> float:

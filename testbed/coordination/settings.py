@@ -9,7 +9,7 @@ class CoordinationConfig(Section):
     beta: float = Field(5.0, ge=0, description="allocation cost weight on being busy")
     claim_timeout_s: float = Field(30.0, gt=0, description="a claim lapses when its holder is silent this long")
     grid_cell_m: float = Field(0.2, gt=0)
-    inflate_m: float = Field(0.35, ge=0, description="obstacle inflation for planning")
+    inflate_m: float = Field(0.45, ge=0, description="obstacle inflation for planning: the robot reaches 0.29 m from its centre, plus margin")
     frontier_min_cells: int = Field(4, ge=1)
     replan_s: float = Field(3.0, gt=0)
     lookahead_m: float = Field(0.6, gt=0)

@@ -13,7 +13,7 @@ class PerceptionConfig(Section):
     edge_grid: int = Field(256, ge=8, description="edge mask is edge_grid x edge_grid bits")
     edge_cell_m: float = Field(0.05, gt=0, description="bird's-eye cell size of the edge mask")
     anchor_budget: int = Field(1200, ge=1)
-    anchor_voxel_m: float = Field(0.1, gt=0)
+    anchor_voxel_m: float = Field(0.25, gt=0, description="anchor voxel; about the planning grid cell, which is all a receiver resolves")
     anchor_bits: int = Field(48, ge=24, le=96)
     anchor_nb_neighbors: int = Field(8, ge=1, description="neighbours in statistical outlier removal")
     anchor_std_ratio: float = Field(2.0, gt=0, description="outlier if mean neighbour distance > mean + ratio * std")

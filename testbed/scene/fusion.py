@@ -68,6 +68,7 @@ class Fusion:
                 grid.mark_occupied(cells[~near])
         if m.anchors is not None and len(m.anchors.points):
             p = m.anchors.points
+            self.talker.heard_anchors(p)
             band = (p[:, 2] > FLOOR_Z) & (p[:, 2] < OBSTACLE_TOP_Z)
             if band.any():
                 grid.mark_occupied(p[band, :2], weight=0.5)

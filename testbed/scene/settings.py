@@ -9,3 +9,7 @@ class SceneConfig(Section):
     voxel_m: float = Field(0.2, gt=0, description="anchor fusion voxel")
     max_anchors: int = Field(20000, ge=100)
     object_gate_m: float = Field(1.0, gt=0, description="epsilon_o: same label within this is one object")
+    edge_cell_m: float = Field(0.05, gt=0, description="cell of the shared BEV edge layer")
+    align_min_overlap: int = Field(40, ge=3, description="matched anchors needed to accept a frame correction")
+    align_max_rmse_m: float = Field(0.08, gt=0, description="max point-to-plane RMSE of an accepted registration")
+    align_gain: float = Field(0.5, gt=0, le=1, description="blend of an accepted registration into the correction")

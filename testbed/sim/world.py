@@ -3,6 +3,7 @@ Every call passes this world's client id, so worlds run side by side in one proc
 from __future__ import annotations
 
 import math
+import zlib
 
 import numpy as np
 import pybullet as p
@@ -32,26 +33,33 @@ def label_colour(label: str) -> tuple:
 class SimWorld:
     """The static world plus the movable targets, in one PyBullet client."""
 
-    def __init__(self, cfg: WorldConfig, layout: Layout, physics_hz: float):
+    def __init__(self, cfg: WorldConfig, layout: Layout, physics_hz: float,
+                 texture_seed: int | None = None):
         self.cfg = cfg
         self.layout = layout
         self.client = p.connect(p.DIRECT)
         c = self.client
+        # Texture variants and phases per body, from texture_seed or else from the layout
+        # (itself made from the world seed): the same seed gives the same look.
+        self._texture_rng = np.random.default_rng(
+            layout_seed(layout) if texture_seed is None else texture_seed)
+        self._textures: dict[tuple[str, int], int] = {}
         p.setGravity(0, 0, -9.81, physicsClientId=c)
         p.setTimeStep(1.0 / physics_hz, physicsClientId=c)
         p.setPhysicsEngineParameter(numSolverIterations=10, physicsClientId=c)
         w, h = layout.size
-        self.floor = self._box((w / 2, h / 2, -0.05), (w / 2 + 1, h / 2 + 1, 0.05), FLOOR_COLOUR)
+        self.floor = self._box((w / 2, h / 2, -0.05), (w / 2 + 1, h / 2 + 1, 0.05), FLOOR_COLOUR,
+                               "floor")
         self.static_ids: list[int] = [self.floor]
         wh, t = cfg.wall_height, 0.1
         for centre, half in [((w / 2, -t, wh / 2), (w / 2 + 2 * t, t, wh / 2)),
                              ((w / 2, h + t, wh / 2), (w / 2 + 2 * t, t, wh / 2)),
                              ((-t, h / 2, wh / 2), (t, h / 2, wh / 2)),
                              ((w + t, h / 2, wh / 2), (t, h / 2, wh / 2))]:
-            self.static_ids.append(self._box(centre, half, KIND_COLOURS["wall"]))
+            self.static_ids.append(self._box(centre, half, KIND_COLOURS["wall"], "wall"))
         for b in layout.boxes:
             self.static_ids.append(self._box((b.x, b.y, b.height / 2), (b.sx / 2, b.sy / 2, b.height / 2),
-                                             KIND_COLOURS[b.kind]))
+                                             KIND_COLOURS[b.kind], b.kind))
         for m in cfg.models:
             self.static_ids.append(self._model(m))
         x0, y0, x1, y1 = layout.depot
@@ -68,11 +76,33 @@ class SimWorld:
             self.target_ids.append(tid)
             self.target_labels.append(label)
 
-    def _box(self, centre, half, rgba) -> int:
+    def _box(self, centre, half, rgba, kind: str | None = None) -> int:
+        """A static box; with cfg.textures and a kind, textured with one of its variants."""
         c = self.client
         col = p.createCollisionShape(p.GEOM_BOX, halfExtents=half, physicsClientId=c)
-        vis = p.createVisualShape(p.GEOM_BOX, halfExtents=half, rgbaColor=rgba, physicsClientId=c)
-        return p.createMultiBody(0, col, vis, basePosition=centre, physicsClientId=c)
+        if not (self.cfg.textures and kind):
+            vis = p.createVisualShape(p.GEOM_BOX, halfExtents=half, rgbaColor=rgba, physicsClientId=c)
+            return p.createMultiBody(0, col, vis, basePosition=centre, physicsClientId=c)
+        from testbed.sim import textures
+
+        rng = self._texture_rng
+        variant = int(rng.integers(textures.VARIANTS))
+        # floor seams on the world's metre grid, shelf uprights at the segment ends, the
+        # foot of every texture at the floor; other patterns start anywhere along u
+        if kind == "floor":
+            phase = (0.0, 0.0)
+        elif kind == "shelf":
+            phase = (-(centre[0] - half[0]) / textures.PERIOD_M[kind][0], 0.0)
+        else:
+            phase = (float(rng.random()), 0.0)
+        vis = textures.box_visual(c, centre, half, kind, phase)
+        body = p.createMultiBody(0, col, vis, basePosition=centre, physicsClientId=c)
+        key = (kind, variant)
+        if key not in self._textures:
+            self._textures[key] = textures.load_texture(kind, variant, c)
+        p.changeVisualShape(body, -1, textureUniqueId=self._textures[key], rgbaColor=[1, 1, 1, 1],
+                            physicsClientId=c)
+        return body
 
     def _model(self, m) -> int:
         path = urdf_path(m.path)
@@ -106,6 +136,13 @@ class SimWorld:
     def close(self) -> None:
         if p.isConnected(self.client):
             p.disconnect(self.client)
+
+
+def layout_seed(layout: Layout) -> int:
+    """A stable integer from a layout's obstacles (the same layout gives the same seed)."""
+    text = repr([(round(b.x, 4), round(b.y, 4), round(b.sx, 4), round(b.sy, 4), b.kind)
+                 for b in layout.boxes] + [layout.size])
+    return zlib.crc32(text.encode())
 
 
 def yaw_of(quat) -> float:

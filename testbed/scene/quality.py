@@ -1,0 +1,142 @@
+"""Shared-scene quality scored against ground truth (pure functions, for the episode's metrics).
+
+Positions a robot holds are in its *estimated* frame; they are compared with the true world
+frame on purpose: the error then contains the robot's drift and any misalignment of what it
+fused from teammates, which is what the robot acts on.
+
+Choices:
+- Objects: only entities with status <= max_status (default CLAIMED) are scored. The true
+  targets given are where the targets rest; a carried entity follows its carrier and a
+  delivered one sits at the depot, so scoring those against the resting place would count
+  transport as error. Each entity is matched to its nearest true target of the same label
+  within `gate` (many entities may match one target: that is what a duplicate is); entities
+  with no such target are false positives and do not enter the error.
+- Edges: the true outline is the perimeter of every obstacle footprint and of the boundary,
+  rasterised at the scoring cell. Both sets are dilated by one cell (3x3) before the IoU, so an
+  edge one cell off its true place still counts: the tolerance covers rasterisation and a
+  cell of position error, not drift beyond it.
+- Pursuits: every (step, true target) with two or more robots in state "fetch" whose target
+  corresponds to it counts once.
+"""
+from __future__ import annotations
+
+from collections.abc import Iterable, Mapping
+
+import numpy as np
+from scipy import ndimage
+
+from testbed.perception.anchors import surface_distance
+from testbed.sim.layout import Layout
+from testbed.types import Entity, Status
+
+# Scoring walls are thick: nothing lies beyond the boundary, so an anchor that drifted past a
+# wall's inner face is scored by its distance to that face (the real 0.2 m wall would score a
+# point 0.3 m past it by its distance to the wall's outer face).
+WALL_THICKNESS_M = 10.0
+
+
+def obstacle_boxes(layout: Layout, wall_height: float = 2.5) -> np.ndarray:
+    """(xmin, ymin, zmin, xmax, ymax, zmax) of every obstacle and the 4 boundary walls (inner
+    faces on the boundary, see WALL_THICKNESS_M). Footprints that are not boxes (user models)
+    are taken as wall_height tall."""
+    w, h = layout.size
+    t = WALL_THICKNESS_M
+    rows = [(b.x - b.sx / 2, b.y - b.sy / 2, 0.0, b.x + b.sx / 2, b.y + b.sy / 2, b.height)
+            for b in layout.boxes]
+    rows += [(x0, y0, 0.0, x1, y1, wall_height) for x0, y0, x1, y1 in layout.footprints[len(layout.boxes):]]
+    rows += [(-t, -t, 0.0, w + t, 0.0, wall_height), (-t, h, 0.0, w + t, h + t, wall_height),
+             (-t, -t, 0.0, 0.0, h + t, wall_height), (w, -t, 0.0, w + t, h + t, wall_height)]
+    return np.array(rows, dtype=np.float64)
+
+
+def anchor_error_m(points: np.ndarray, layout: Layout, wall_height: float = 2.5) -> float:
+    """Median distance of the anchors to the nearest true obstacle surface (walls included,
+    floor excluded: anchors are cut above it); NaN without anchors."""
+    P = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    if len(P) == 0:
+        return float("nan")
+    return float(np.median(surface_distance(P, obstacle_boxes(layout, wall_height))))
+
+
+def _match(entities: Iterable[Entity], true_targets, gate: float, max_status: Status):
+    """(index of the matched true target, distance) per scored entity; -1 when none."""
+    ents = [e for e in entities if e.status <= max_status]
+    if not ents or len(true_targets) == 0:
+        return np.full(len(ents), -1), np.full(len(ents), np.inf)
+    txy = np.array([(x, y) for x, y, _ in true_targets], dtype=np.float64)
+    tlab = np.array([lab for _, _, lab in true_targets])
+    exy = np.array([(e.x, e.y) for e in ents], dtype=np.float64)
+    elab = np.array([e.label for e in ents])
+    d = np.linalg.norm(exy[:, None] - txy[None], axis=2)
+    d[elab[:, None] != tlab[None]] = np.inf
+    best = d.argmin(axis=1)
+    dist = d[np.arange(len(ents)), best]
+    return np.where(dist <= gate, best, -1), dist
+
+
+def object_error_m(entities: Iterable[Entity], true_targets, gate: float = 1.5,
+                   max_status: Status = Status.CLAIMED) -> float:
+    """Median position error of the scored entities matched to a true target (x, y, label);
+    NaN when none matches."""
+    idx, dist = _match(entities, true_targets, gate, max_status)
+    hit = idx >= 0
+    return float(np.median(dist[hit])) if hit.any() else float("nan")
+
+
+def duplicate_entities(entities: Iterable[Entity], true_targets, gate: float = 1.5,
+                       max_status: Status = Status.CLAIMED) -> int:
+    """Number of true targets held as two or more scored entities at once."""
+    idx, _ = _match(entities, true_targets, gate, max_status)
+    counts = np.bincount(idx[idx >= 0], minlength=len(true_targets))
+    return int((counts >= 2).sum())
+
+
+def _outline_points(rects, cell: float) -> np.ndarray:
+    """Points every half cell along the perimeters of the rectangles."""
+    out = []
+    for x0, y0, x1, y1 in rects:
+        for (ax, ay), (bx, by) in [((x0, y0), (x1, y0)), ((x1, y0), (x1, y1)),
+                                   ((x1, y1), (x0, y1)), ((x0, y1), (x0, y0))]:
+            n = max(int(np.ceil(np.hypot(bx - ax, by - ay) / (cell / 2))), 1) + 1
+            s = np.linspace(0.0, 1.0, n)
+            out.append(np.column_stack([ax + s * (bx - ax), ay + s * (by - ay)]))
+    return np.concatenate(out) if out else np.zeros((0, 2))
+
+
+def true_outline(layout: Layout) -> list[tuple[float, float, float, float]]:
+    """Rectangles whose perimeters are the true edges: obstacle footprints and the boundary."""
+    w, h = layout.size
+    return list(layout.footprints) + [(0.0, 0.0, w, h)]
+
+
+def edge_iou(edge_cells_xy: np.ndarray, layout: Layout, cell: float = 0.05) -> float:
+    """IoU of the edge cells and the true outline, both rasterised at `cell` and dilated by
+    one cell (3x3) first; 1.0 when both are empty."""
+    pred = np.asarray(edge_cells_xy, dtype=np.float64).reshape(-1, 2)
+    truth = _outline_points(true_outline(layout), cell)
+    # cells of one grid anchored at the world origin, so a cell centre maps to its own cell
+    ij_pred, ij_truth = (np.floor(p / cell).astype(np.int64) for p in (pred, truth))
+    lo = np.concatenate([ij_pred, ij_truth]).min(axis=0) - 1
+    shape = tuple(np.concatenate([ij_pred, ij_truth]).max(axis=0) - lo + 2)
+
+    def raster(ij):
+        m = np.zeros(shape, bool)
+        m[ij[:, 0] - lo[0], ij[:, 1] - lo[1]] = True
+        return ndimage.binary_dilation(m, np.ones((3, 3), bool))
+
+    a, b = raster(ij_pred), raster(ij_truth)
+    union = (a | b).sum()
+    return float((a & b).sum() / union) if union else 1.0
+
+
+def duplicate_pursuits(trace_columns: Mapping) -> int:
+    """(step, true target) pairs with two or more robots in state "fetch" pursuing it, from
+    per-step rows with columns step, state and target_truth (-1: no true target)."""
+    step = np.asarray(trace_columns["step"], dtype=np.int64)
+    state = np.asarray(trace_columns["state"]).astype(str)
+    truth = np.asarray(trace_columns["target_truth"], dtype=np.int64)
+    sel = (state == "fetch") & (truth >= 0)
+    if not sel.any():
+        return 0
+    _, counts = np.unique(np.stack([step[sel], truth[sel]], axis=1), axis=0, return_counts=True)
+    return int((counts >= 2).sum())

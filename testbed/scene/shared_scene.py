@@ -1,0 +1,406 @@
+"""One robot's shared scene, edges and anchors (its objects live in scene/objects.py), and the
+cross-robot frame alignment that brings a teammate's semantics into this robot's estimated
+frame.
+
+Everything stored here is in the *owner's* estimated world frame. A teammate's points must be
+mapped with `FrameAligner.apply_*` before they are added.
+
+Anchor fusion (3D voxel hashing, voxel cfg.voxel_m): per voxel we keep the
+confidence-weighted average position and the maximum confidence seen. Averaging (rather than
+keeping the single most confident point) lets repeated, noisy observations of one surface
+converge on it; the max confidence says how much the best observation trusted the voxel and
+is what eviction ranks by. The accumulated weight of a voxel is capped (WEIGHT_CAP), so once a
+voxel is well supported new observations keep a fixed share of influence: the average can
+follow a frame that slowly drifts instead of freezing on its first observations.
+Memory: at most cfg.max_anchors voxels per map (the scene keeps two: own anchors, the
+registration reference, and own + teammates'); beyond that the lowest max-confidence voxels
+are evicted (ties: lower accumulated weight first, then voxel key), the same for the same input.
+A teammate's anchors are fused once, under the correction current when they arrive: they
+were expressed in the sender's frame *of that time*, so re-projecting them later with a
+newer correction would be wrong as both frames drift on.
+
+Edges: a world-aligned boolean BEV grid of cfg.edge_cell_m cells over the known boundary plus
+EDGE_MARGIN_M on every side (so a drifted wall edge just outside the boundary is kept),
+indexed [i along x, j along y] like the occupancy grid; fused by conservative union (a cell
+once marked stays marked).
+
+Alignment (FrameAligner): per sender, the planar rigid correction T_me_sender (x, y, yaw)
+with p_me = R(yaw) p_sender + (x, y). It is estimated by a planar point-to-plane ICP of the
+sender's anchors against the owner's own anchors (never teammates' anchors, which could be
+misaligned themselves), initialised at the current correction. The ICP solves only x, y, yaw
+(3 DOF Gauss-Newton; Open3D's ICP would solve 6 DOF and need its result projected back
+onto the plane, and a wrong roll or pitch would leak into x, y, yaw); plane normals
+come from the owner's anchors projected to the floor plane (walls and shelf faces are
+vertical, so they carry all of the planar information; horizontal patches get no weight).
+A small damping keeps a direction the overlap does not constrain (one straight wall: sliding
+along it) at its prior value instead of letting it wander. A registration is accepted only
+with enough matched anchors, a high enough fitness, a low point-to-plane RMSE and a bounded
+jump from the current correction; it is then blended in with gain cfg.align_gain, so one bad
+registration moves the correction only part-way and later messages keep tracking the drift.
+The jump bound (MAX_JUMP_M) means the correction is tracked from the start, when all frames
+agree, rather than found from scratch: an offset beyond it is never accepted.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from testbed.scene.settings import SceneConfig
+
+WEIGHT_CAP = 20.0        # max accumulated confidence weight of one anchor voxel
+MIN_WEIGHT = 1e-3        # weight of a zero-confidence anchor (keeps averages defined)
+EDGE_MARGIN_M = 1.0      # edge layer extent beyond the boundary
+
+ICP_GATE0_M = 1.5        # first correspondence gate: covers the expected residual drift
+ICP_GATE_M = 0.25        # final correspondence gate
+ICP_SHRINK = 0.9         # gate shrink per iteration (slow: a wide basin of convergence)
+ICP_MAX_ITERS = 60
+ICP_HUBER_M = 0.1        # robust kernel scale on point-to-plane residuals
+ICP_NEIGHBOURS = 12      # neighbours for a normal
+ICP_DAMPING = 1e-3       # prior weight, relative to the data weight
+ICP_LEVER_M = 1.0        # length scale turning the yaw damping into metres
+FIT_NEAR_M = 1.0         # sender anchors this close to mine after the fit should match
+MIN_FITNESS = 0.6        # matched / sender anchors within FIT_NEAR_M of mine
+MAX_JUMP_M = 1.0         # largest accepted change of the correction at the overlap
+MAX_JUMP_YAW = np.radians(10.0)
+
+
+# ---------------------------------------------------------------------- SE(2) helpers
+
+def se2(x: float, y: float, yaw: float) -> np.ndarray:
+    c, s = np.cos(yaw), np.sin(yaw)
+    return np.array([[c, -s, x], [s, c, y], [0.0, 0.0, 1.0]])
+
+
+def se2_params(T: np.ndarray) -> np.ndarray:
+    return np.array([T[0, 2], T[1, 2], np.arctan2(T[1, 0], T[0, 0])])
+
+
+def apply_se2(T: np.ndarray, xy: np.ndarray) -> np.ndarray:
+    xy = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
+    return xy @ T[:2, :2].T + T[:2, 2]
+
+
+def _wrap(a):
+    return (np.asarray(a) + np.pi) % (2 * np.pi) - np.pi
+
+
+def _voxel_keys(points: np.ndarray, voxel: float) -> np.ndarray:
+    """One int64 per voxel index triple (21 bits per axis, two's complement wrapped)."""
+    ijk = np.floor(points / voxel).astype(np.int64) & 0x1FFFFF
+    return (ijk[:, 0] << 42) | (ijk[:, 1] << 21) | ijk[:, 2]
+
+
+# ---------------------------------------------------------------------- anchors
+
+class VoxelAnchors:
+    """Confidence-weighted anchor voxels, bounded in number (see the module docstring)."""
+
+    def __init__(self, voxel_m: float, max_voxels: int):
+        self.voxel = float(voxel_m)
+        self.max_voxels = int(max_voxels)
+        self.keys = np.zeros(0, np.int64)
+        self.wsum = np.zeros(0)          # accumulated confidence weight
+        self.psum = np.zeros((0, 3))     # weight * position
+        self.cmax = np.zeros(0)          # max confidence seen
+
+    def __len__(self) -> int:
+        return len(self.keys)
+
+    def add(self, points: np.ndarray, conf: np.ndarray) -> None:
+        points = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+        conf = np.asarray(conf, dtype=np.float64).reshape(-1)
+        ok = np.isfinite(points).all(axis=1) & np.isfinite(conf)
+        points, conf = points[ok], np.clip(conf[ok], 0.0, 1.0)
+        if len(points) == 0:
+            return
+        w = np.maximum(conf, MIN_WEIGHT)
+        keys = np.concatenate([self.keys, _voxel_keys(points, self.voxel)])
+        wsum = np.concatenate([self.wsum, w])
+        psum = np.concatenate([self.psum, points * w[:, None]])
+        cmax = np.concatenate([self.cmax, conf])
+        uniq, inv = np.unique(keys, return_inverse=True)   # sorted keys: a canonical order
+        n = len(uniq)
+        self.keys = uniq
+        self.wsum = np.bincount(inv, wsum, n)
+        self.psum = np.stack([np.bincount(inv, psum[:, k], n) for k in range(3)], axis=1)
+        self.cmax = np.full(n, -1.0)
+        np.maximum.at(self.cmax, inv, cmax)
+        self._cap()
+        self._evict()
+
+    def _cap(self) -> None:
+        scale = np.minimum(1.0, WEIGHT_CAP / self.wsum)
+        self.wsum *= scale
+        self.psum *= scale[:, None]
+
+    def _evict(self) -> None:
+        if len(self.keys) <= self.max_voxels:
+            return
+        # keep the most confident; ties by weight then key, so eviction is deterministic
+        order = np.lexsort((self.keys, -self.wsum, -self.cmax))
+        keep = np.sort(order[: self.max_voxels])
+        self.keys, self.wsum, self.psum, self.cmax = (
+            self.keys[keep], self.wsum[keep], self.psum[keep], self.cmax[keep])
+
+    def points(self) -> tuple[np.ndarray, np.ndarray]:
+        return self.psum / self.wsum[:, None], self.cmax.copy()
+
+
+# ---------------------------------------------------------------------- edges
+
+class EdgeLayer:
+    """Boolean BEV edge grid over the boundary plus a margin; conservative union."""
+
+    def __init__(self, size: tuple[float, float], cell_m: float, margin_m: float = EDGE_MARGIN_M):
+        self.cell = float(cell_m)
+        self.origin = np.array([-margin_m, -margin_m])
+        self.nx = int(np.ceil((size[0] + 2 * margin_m) / cell_m))
+        self.ny = int(np.ceil((size[1] + 2 * margin_m) / cell_m))
+        self.mask = np.zeros((self.nx, self.ny), bool)
+
+    def add(self, cells_xy: np.ndarray) -> int:
+        """Mark the cells holding these points (outside the layer: dropped); returns how
+        many cells were newly marked."""
+        xy = np.asarray(cells_xy, dtype=np.float64).reshape(-1, 2)
+        ij = np.floor((xy - self.origin) / self.cell).astype(np.int64)
+        ok = (ij[:, 0] >= 0) & (ij[:, 0] < self.nx) & (ij[:, 1] >= 0) & (ij[:, 1] < self.ny)
+        i, j = ij[ok, 0], ij[ok, 1]
+        before = int(self.mask.sum())
+        self.mask[i, j] = True
+        return int(self.mask.sum()) - before
+
+    def cells(self) -> np.ndarray:
+        i, j = np.nonzero(self.mask)
+        return self.origin + (np.stack([i, j], axis=1) + 0.5) * self.cell
+
+
+# ---------------------------------------------------------------------- alignment
+
+@dataclass
+class Registration:
+    """Outcome of one planar ICP: T maps the given sender points onto mine."""
+    T: np.ndarray
+    matched: int        # sender anchors within the final gate of one of mine
+    fitness: float      # matched / sender anchors within FIT_NEAR_M of mine
+    rmse: float         # point-to-plane RMSE of the matched, planar anchors [m]
+
+
+def _xy_normals(Q: np.ndarray, tree: cKDTree, at: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Unit normals in the floor plane of my anchors Q[at] and a planarity weight in [0, 1]:
+    the xy spread of each anchor's 3D neighbours is a line on a vertical surface (weight ~1)
+    and a blob on a horizontal one or at a corner (weight ~0)."""
+    k = min(ICP_NEIGHBOURS, len(Q))
+    _, idx = tree.query(Q[at], k=k)
+    nb = Q[idx.reshape(len(at), k)][..., :2]
+    d = nb - nb.mean(axis=1, keepdims=True)
+    a, b, c = (d[..., 0] ** 2).mean(1), (d[..., 0] * d[..., 1]).mean(1), (d[..., 1] ** 2).mean(1)
+    # closed-form eigen decomposition of the 2x2 covariance [[a, b], [b, c]]
+    phi = 0.5 * np.arctan2(2 * b, a - c)               # direction of the major axis
+    normals = np.column_stack([-np.sin(phi), np.cos(phi)])
+    half, rad = (a + c) / 2, np.hypot((a - c) / 2, b)
+    lmin, lmax = half - rad, half + rad
+    weight = np.clip(1.0 - 4.0 * lmin / np.maximum(lmax, 1e-12), 0.0, 1.0)
+    weight[lmax < 1e-6] = 0.0                          # neighbours stacked in one column
+    return normals, weight
+
+
+class _LazyNormals:
+    """Normals of my anchors, computed only for those that ever get matched (the kNN query
+    is the expensive part, and most of my anchors are never matched)."""
+
+    def __init__(self, Q: np.ndarray, tree: cKDTree):
+        self.Q, self.tree = Q, tree
+        self.normal = np.zeros((len(Q), 2))
+        self.planar = np.zeros(len(Q))
+        self.done = np.zeros(len(Q), bool)
+
+    def __call__(self, idx: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        todo = np.unique(idx[~self.done[idx]])
+        if len(todo):
+            self.normal[todo], self.planar[todo] = _xy_normals(self.Q, self.tree, todo)
+            self.done[todo] = True
+        return self.normal[idx], self.planar[idx]
+
+
+def _about(delta: np.ndarray, c: np.ndarray) -> np.ndarray:
+    """Rotation by delta[2] about c followed by the translation delta[:2]."""
+    T = se2(0.0, 0.0, delta[2])
+    T[:2, 2] = c - T[:2, :2] @ c + delta[:2]
+    return T
+
+
+def planar_icp(P: np.ndarray, Q: np.ndarray) -> Registration | None:
+    """Planar point-to-plane ICP of sender points P onto my points Q (both Nx3, P already
+    in my frame under the current correction). Correspondences are 3D nearest neighbours
+    (so a shelf top is not matched to the wall behind it); the solve is x, y, yaw only."""
+    if len(P) < 3 or len(Q) < 3:
+        return None
+    tree = cKDTree(Q)
+    normals = _LazyNormals(Q, tree)
+    T = np.eye(3)
+    for it in range(ICP_MAX_ITERS):
+        gate = max(ICP_GATE_M, ICP_GATE0_M * ICP_SHRINK ** it)
+        X = np.column_stack([apply_se2(T, P[:, :2]), P[:, 2]])
+        d, idx = tree.query(X, distance_upper_bound=gate)
+        ok = np.isfinite(d)
+        if ok.sum() < 3:
+            return None
+        x, q = X[ok, :2], Q[idx[ok], :2]
+        n, planar = normals(idx[ok])
+        r = np.einsum("ni,ni->n", n, x - q)
+        w = planar * np.minimum(1.0, ICP_HUBER_M / np.maximum(np.abs(r), 1e-12))
+        if w.sum() <= 0:
+            return None
+        c = (w[:, None] * x).sum(axis=0) / w.sum()
+        v = x - c
+        J = np.column_stack([n, n[:, 1] * v[:, 0] - n[:, 0] * v[:, 1]])
+        H = J.T @ (w[:, None] * J) + ICP_DAMPING * w.sum() * np.diag([1.0, 1.0, ICP_LEVER_M ** 2])
+        delta = -np.linalg.solve(H, J.T @ (w * r))
+        T = _about(delta, c) @ T
+        if gate == ICP_GATE_M and np.hypot(*delta[:2]) < 1e-4 and abs(delta[2]) < 1e-5:
+            break
+    return _score(T, P, Q, tree, normals)
+
+
+def _score(T, P, Q, tree, normals: _LazyNormals) -> Registration:
+    X = np.column_stack([apply_se2(T, P[:, :2]), P[:, 2]])
+    d, idx = tree.query(X, distance_upper_bound=FIT_NEAR_M)
+    near = np.isfinite(d)
+    matched = near & (d <= ICP_GATE_M)
+    m = idx[matched]
+    n, planar = normals(m)
+    r = np.einsum("ni,ni->n", n, X[matched, :2] - Q[m, :2])
+    flat = planar >= 0.5
+    rmse = float(np.sqrt(np.mean(r[flat] ** 2))) if flat.any() else np.inf
+    return Registration(T, int(matched.sum()), float(matched.sum() / max(near.sum(), 1)), rmse)
+
+
+class FrameAligner:
+    """Per-sender planar correction T_me_sender; identity until a registration is accepted,
+    and always with cfg.align False."""
+
+    def __init__(self, cfg: SceneConfig):
+        self.cfg = cfg
+        self._params: dict[int, np.ndarray] = {}      # sender -> (x, y, yaw)
+        self.accepted: dict[int, int] = {}
+        self.rejected: dict[int, int] = {}
+        self.last: dict[int, Registration | None] = {}
+
+    # ------------------------------------------------------------------ estimate
+
+    def update(self, sender: int, sender_points: np.ndarray, my_points: np.ndarray) -> bool:
+        """Register the sender's anchors (its frame) against mine (my frame); True when the
+        registration was accepted and blended into the correction."""
+        if not self.cfg.align:
+            return False
+        ok = self._register(sender, sender_points, my_points)
+        counter = self.accepted if ok else self.rejected
+        counter[sender] = counter.get(sender, 0) + 1
+        return ok
+
+    def _register(self, sender, sender_points, my_points) -> bool:
+        P = np.asarray(sender_points, dtype=np.float64).reshape(-1, 3)
+        Q = np.asarray(my_points, dtype=np.float64).reshape(-1, 3)
+        need = self.cfg.align_min_overlap
+        self.last[sender] = None
+        if len(P) < need or len(Q) < need:
+            return False
+        T0 = self.transform(sender)
+        P0 = np.column_stack([apply_se2(T0, P[:, :2]), P[:, 2]])
+        # only my anchors near the sender's can match: crop first (my map may be large)
+        lo, hi = P0.min(axis=0) - ICP_GATE0_M, P0.max(axis=0) + ICP_GATE0_M
+        Q = Q[((Q >= lo) & (Q <= hi)).all(axis=1)]
+        if len(Q):
+            Q = Q[np.isfinite(cKDTree(P0).query(Q, distance_upper_bound=ICP_GATE0_M)[0])]
+        if len(Q) < need:
+            return False
+        reg = planar_icp(P0, Q)
+        self.last[sender] = reg
+        if (reg is None or reg.matched < need or reg.fitness < MIN_FITNESS
+                or reg.rmse > self.cfg.align_max_rmse_m):
+            return False
+        # the jump, measured at the overlap: a small yaw about the far-away frame origin
+        # would otherwise read as a large translation
+        c = P0[:, :2].mean(axis=0)
+        dxy, dyaw = reg.T[:2, :2] @ c + reg.T[:2, 2] - c, se2_params(reg.T)[2]
+        if np.hypot(*dxy) > MAX_JUMP_M or abs(dyaw) > MAX_JUMP_YAW:
+            return False
+        old = self._params.get(sender, np.zeros(3))
+        new = se2_params(reg.T @ T0)
+        step = np.r_[new[:2] - old[:2], _wrap(new[2] - old[2])]
+        blended = old + self.cfg.align_gain * step
+        blended[2] = _wrap(blended[2])
+        self._params[sender] = blended
+        return True
+
+    # ------------------------------------------------------------------ use
+
+    def correction(self, sender: int) -> tuple[float, float, float]:
+        if not self.cfg.align:
+            return (0.0, 0.0, 0.0)
+        x, y, yaw = self._params.get(sender, np.zeros(3))
+        return (float(x), float(y), float(yaw))
+
+    def transform(self, sender: int) -> np.ndarray:
+        """3x3 SE(2) matrix T_me_sender."""
+        return se2(*self.correction(sender))
+
+    def apply_xy(self, sender: int, xy: np.ndarray) -> np.ndarray:
+        return apply_se2(self.transform(sender), xy)
+
+    def apply_xyz(self, sender: int, xyz: np.ndarray) -> np.ndarray:
+        xyz = np.asarray(xyz, dtype=np.float64).reshape(-1, 3)
+        return np.column_stack([self.apply_xy(sender, xyz[:, :2]), xyz[:, 2]])
+
+    def apply_yaw(self, sender: int, theta):
+        return _wrap(np.asarray(theta, dtype=np.float64) + self.correction(sender)[2])
+
+
+# ---------------------------------------------------------------------- the scene
+
+class SharedScene:
+    """One robot's shared scene, in its own estimated frame."""
+
+    def __init__(self, cfg: SceneConfig, size: tuple[float, float]):
+        self.cfg = cfg
+        self.size = (float(size[0]), float(size[1]))
+        self._own = VoxelAnchors(cfg.voxel_m, cfg.max_anchors)    # registration reference
+        self._all = VoxelAnchors(cfg.voxel_m, cfg.max_anchors)    # own + teammates
+        self._edges = EdgeLayer(self.size, cfg.edge_cell_m)
+        self.aligner = FrameAligner(cfg)
+
+    # ------------------------------------------------------------------ anchors
+
+    def add_own_anchors(self, points: np.ndarray, conf: np.ndarray) -> None:
+        self._own.add(points, conf)
+        self._all.add(points, conf)
+
+    def add_anchors(self, points: np.ndarray, conf: np.ndarray, sender: int) -> None:
+        """A teammate's anchors, already in this robot's frame."""
+        self._all.add(points, conf)
+
+    def receive_anchors(self, sender: int, points: np.ndarray, conf: np.ndarray) -> bool:
+        """A teammate's anchors in *its* frame: update the correction from them, then fuse
+        them under it. Returns whether the registration was accepted."""
+        accepted = self.aligner.update(sender, points, self._own.points()[0])
+        self.add_anchors(self.aligner.apply_xyz(sender, points), conf, sender)
+        return accepted
+
+    def anchors(self) -> tuple[np.ndarray, np.ndarray]:
+        """Fused anchors (own and teammates'): points Nx3 and max confidences N."""
+        return self._all.points()
+
+    def own_anchors(self) -> tuple[np.ndarray, np.ndarray]:
+        return self._own.points()
+
+    # ------------------------------------------------------------------ edges
+
+    def add_edges(self, cells_xy: np.ndarray) -> int:
+        """Edge cell centres (Nx2, this robot's frame); returns newly marked cells."""
+        return self._edges.add(cells_xy)
+
+    def edge_cells(self) -> np.ndarray:
+        return self._edges.cells()

@@ -1,0 +1,48 @@
+"""A ring of short-range distance sensors around the base (a safety scanner or sonar ring),
+read at the control rate with one PyBullet ray batch for the whole team. The camera runs at
+a few hertz: too slow alone to stop a robot at 1 m/s before it touches a teammate."""
+from __future__ import annotations
+
+import numpy as np
+import pybullet as p
+
+N_RAYS = 16
+HEIGHT_M = 0.15     # through the robots' bodies and the shelves' bases
+START_M = 0.3       # outside the robot's own body
+RANGE_M = 1.5
+
+
+class ProximityRing:
+    def __init__(self, client: int, ignore_ids, rng: np.random.Generator, noise_std: float):
+        self.client = client
+        self.ignore = set(int(i) for i in ignore_ids)   # targets: meant to be approached
+        self.rng = rng
+        self.noise_std = noise_std
+        self.angles = np.linspace(-np.pi, np.pi, N_RAYS, endpoint=False)
+
+    def read(self, poses: list[tuple[float, float, float]]) -> np.ndarray:
+        """Free distance (from START_M) along each ray, robots x rays, inf beyond range."""
+        if not poses:
+            return np.zeros((0, N_RAYS))
+        a = np.array([th for _, _, th in poses])[:, None] + self.angles[None, :]
+        xy = np.array([(x, y) for x, y, _ in poses])[:, None, :]
+        d = np.stack([np.cos(a), np.sin(a)], axis=-1)
+        start = xy + START_M * d
+        end = xy + (START_M + RANGE_M) * d
+        z = np.full(start.shape[:2] + (1,), HEIGHT_M)
+        res = p.rayTestBatch(np.concatenate([start, z], -1).reshape(-1, 3).tolist(),
+                             np.concatenate([end, z], -1).reshape(-1, 3).tolist(), physicsClientId=self.client)
+        out = np.full(len(res), np.inf)
+        for k, (body, _link, frac, *_rest) in enumerate(res):
+            if body >= 0 and body not in self.ignore:
+                out[k] = frac * RANGE_M
+        out = out.reshape(len(poses), N_RAYS)
+        if self.noise_std > 0:
+            finite = np.isfinite(out)
+            out[finite] = np.maximum(out[finite] + self.rng.normal(0, self.noise_std, finite.sum()), 0.0)
+        return out
+
+    def sector_min(self, ranges: np.ndarray, centre: float, half_width: float) -> float:
+        diff = (self.angles - centre + np.pi) % (2 * np.pi) - np.pi
+        sel = np.abs(diff) <= half_width
+        return float(ranges[sel].min()) if sel.any() else np.inf

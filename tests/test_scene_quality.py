@@ -1,0 +1,73 @@
+"""Scene quality metrics on hand-made cases."""
+import numpy as np
+import pytest
+
+from testbed.config import Box
+from testbed.scene.quality import (_outline_points, anchor_error_m, duplicate_entities, duplicate_pursuits,
+                                   edge_iou, object_error_m, obstacle_boxes, true_outline)
+from testbed.sim.layout import Layout, box_rect
+from testbed.types import Entity, Status
+
+
+@pytest.fixture
+def layout():
+    boxes = [Box(x=5.0, y=5.0, sx=2.0, sy=1.0, height=1.5, kind="shelf")]
+    return Layout(size=(10.0, 8.0), depot=(0.5, 0.5, 1.5, 1.5), boxes=boxes,
+                  footprints=[box_rect(b) for b in boxes], targets=[(2.0, 6.0, "red"), (8.0, 2.0, "blue")])
+
+
+def ent(eid, label, x, y, status=Status.UNASSIGNED):
+    return Entity(eid, label, x, y, 0.1, 0.0, 0.1, status)
+
+
+def test_obstacle_boxes_have_walls(layout):
+    B = obstacle_boxes(layout, wall_height=2.5)
+    assert len(B) == 5
+    np.testing.assert_allclose(B[0], [4.0, 4.5, 0.0, 6.0, 5.5, 1.5])
+
+
+def test_anchor_error(layout):
+    on_surfaces = np.array([[0.0, 3.0, 1.0],      # west wall
+                            [10.0, 3.0, 2.0],     # east wall
+                            [5.0, 4.5, 0.7],      # shelf face
+                            [5.0, 5.0, 1.5]])     # shelf top
+    assert anchor_error_m(on_surfaces, layout) == pytest.approx(0.0, abs=1e-12)
+    off = on_surfaces + [0.3, 0.0, 0.0]           # 0.3, 0.3 (inside the wall), 0, 0
+    assert anchor_error_m(off, layout) == pytest.approx(0.15)
+    assert anchor_error_m(np.array([[3.0, 5.0, 0.5]]), layout) == pytest.approx(1.0)  # 1 m from the shelf
+    assert np.isnan(anchor_error_m(np.zeros((0, 3)), layout))
+
+
+def test_object_error_and_duplicates(layout):
+    t = layout.targets
+    ents = [ent(1, "red", 2.3, 6.4), ent(2, "red", 2.0, 6.1),      # the red target held twice
+            ent(3, "blue", 8.0, 2.2),
+            ent(4, "blue", 2.0, 6.0),                                # wrong label: a false positive
+            ent(5, "blue", 8.0, 2.0, Status.DELIVERED)]              # not scored
+    assert object_error_m(ents, t) == pytest.approx(0.2)             # median of 0.5, 0.1, 0.2
+    assert duplicate_entities(ents, t, gate=1.5) == 1
+    assert duplicate_entities(ents[:1] + ents[2:], t, gate=1.5) == 0
+    assert duplicate_entities(ents, t, gate=0.3) == 0                # the 0.5 m one is out of the gate
+    assert np.isnan(object_error_m([], t))
+
+
+def test_edge_iou(layout):
+    cell = 0.05
+    truth = _outline_points(true_outline(layout), cell)
+    ij = np.unique(np.floor(truth / cell).astype(int), axis=0)
+    exact = (ij + 0.5) * cell
+    assert edge_iou(exact, layout, cell) == pytest.approx(1.0)
+    assert edge_iou(exact + [cell, 0.0], layout, cell) > 0.7        # one cell off: mostly counted
+    assert edge_iou(exact[: len(exact) // 2], layout, cell) < 0.75   # half the outline
+    assert edge_iou(np.zeros((0, 2)), layout, cell) == 0.0
+    assert edge_iou(exact + [1.0, 1.0], layout, cell) < 0.2          # far off
+
+
+def test_duplicate_pursuits():
+    cols = {"step":         [0, 0, 0, 1, 1, 1, 2, 2, 2],
+            "robot":        [0, 1, 2, 0, 1, 2, 0, 1, 2],
+            "state":        ["fetch", "fetch", "explore", "fetch", "fetch", "fetch", "fetch", "carry", "fetch"],
+            "target_truth": [3, 3, 3, 1, 1, 1, 4, 4, -1]}
+    # step 0: robots 0 and 1 on target 3 (robot 2 explores); step 1: three on target 1; step 2: none
+    assert duplicate_pursuits(cols) == 2
+    assert duplicate_pursuits({"step": [], "state": [], "target_truth": []}) == 0

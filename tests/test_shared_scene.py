@@ -1,0 +1,219 @@
+"""Shared scene: voxel anchor fusion, the edge layer and cross-robot frame alignment."""
+import numpy as np
+import pytest
+
+from testbed.config import Box
+from testbed.scene.quality import anchor_error_m
+from testbed.scene.settings import SceneConfig
+from testbed.scene.shared_scene import FrameAligner, SharedScene, apply_se2, se2, se2_params
+from testbed.sim.layout import Layout, box_rect
+
+SIZE = (30.0, 20.0)
+
+
+# ---------------------------------------------------------------------- a synthetic warehouse
+
+def warehouse() -> Layout:
+    boxes = [Box(x=x0 + 3.0, y=y, sx=6.0, sy=0.9, height=2.0, kind="shelf")
+             for y in (4.0, 7.6, 11.2, 14.8) for x0 in (6.0, 14.0, 22.0)]
+    boxes += [Box(x=x, y=y, sx=0.4, sy=0.4, height=2.5, kind="pillar")
+              for x, y in [(3.0, 9.0), (13.0, 17.5), (20.5, 2.0), (27.5, 9.5)]]
+    return Layout(size=SIZE, depot=(0.5, 0.5, 3.5, 3.5), boxes=boxes,
+                  footprints=[box_rect(b) for b in boxes], targets=[])
+
+
+def surface_points(layout: Layout, step: float = 0.1) -> np.ndarray:
+    """Points on the vertical faces of every box and on the inner faces of the walls,
+    plus the shelf tops: a dense stand-in for what depth cameras see."""
+    w, h = layout.size
+    rects = [(r, b.height) for r, b in zip(layout.footprints, layout.boxes)] + [((0, 0, w, h), 2.5)]
+    out = []
+    for (x0, y0, x1, y1), height in rects:
+        zs = np.arange(0.15, min(height, 1.8), 0.15)
+        for (ax, ay), (bx, by) in [((x0, y0), (x1, y0)), ((x1, y0), (x1, y1)),
+                                   ((x1, y1), (x0, y1)), ((x0, y1), (x0, y0))]:
+            s = np.linspace(0, 1, max(int(np.hypot(bx - ax, by - ay) / step), 2))
+            xy = np.column_stack([ax + s * (bx - ax), ay + s * (by - ay)])
+            out.append(np.column_stack([np.repeat(xy, len(zs), 0), np.tile(zs, len(xy))]))
+        if height < 2.5:   # a shelf top: horizontal, must not disturb the planar fit
+            gx, gy = np.meshgrid(np.arange(x0, x1, 0.2), np.arange(y0, y1, 0.2))
+            out.append(np.column_stack([gx.ravel(), gy.ravel(), np.full(gx.size, height)]))
+    return np.concatenate(out)
+
+
+def seen_from(points, centre, radius, rng, noise=0.02):
+    near = np.hypot(*(points[:, :2] - centre).T) < radius
+    p = points[near] + rng.normal(0, noise, (near.sum(), 3))
+    return p, rng.uniform(0.3, 1.0, len(p))
+
+
+def offset(dx, dy, deg, pivot):
+    """T_me_sender: the sender's frame rotated by deg about pivot, then shifted (dx, dy) —
+    drift as it looks near the sender, where its anchors are."""
+    T = se2(0, 0, np.radians(deg))
+    T[:2, 2] = pivot - T[:2, :2] @ pivot + (dx, dy)
+    return T
+
+
+def to_frame(T, p):
+    """Points of my frame expressed in a frame that T maps into mine."""
+    Ti = np.linalg.inv(T)
+    return np.column_stack([apply_se2(Ti, p[:, :2]), p[:, 2]])
+
+
+def pose_error(T_est, T_true, at):
+    d = apply_se2(T_est, at) - apply_se2(T_true, at)
+    dyaw = np.degrees(abs(se2_params(T_est)[2] - se2_params(T_true)[2]))
+    return float(np.hypot(*d[0])), float(dyaw)
+
+
+@pytest.fixture(scope="module")
+def clouds():
+    rng = np.random.default_rng(3)
+    layout = warehouse()
+    pts = surface_points(layout)
+    mine = seen_from(pts, np.array([9.0, 9.0]), 9.0, rng)
+    theirs = seen_from(pts, np.array([19.0, 10.0]), 9.0, rng)     # partial overlap
+    far = seen_from(pts, np.array([26.0, 4.0]), 3.5, rng)         # none
+    return layout, mine, theirs, far
+
+
+def own_scene(mine, cfg=None):
+    scene = SharedScene(cfg or SceneConfig(), SIZE)
+    scene.add_own_anchors(*mine)
+    return scene
+
+
+# ---------------------------------------------------------------------- anchors
+
+def test_voxel_fusion_averages_by_confidence():
+    scene = SharedScene(SceneConfig(voxel_m=0.2), SIZE)
+    scene.add_own_anchors(np.array([[1.02, 1.02, 0.5]]), np.array([0.25]))
+    scene.add_anchors(np.array([[1.18, 1.10, 0.5], [3.0, 3.0, 0.5]]), np.array([0.75, 0.5]), sender=1)
+    p, c = scene.anchors()
+    assert len(p) == 2
+    i = int(np.argmin(p[:, 0]))
+    np.testing.assert_allclose(p[i], [0.25 * 1.02 + 0.75 * 1.18, 0.25 * 1.02 + 0.75 * 1.10, 0.5])
+    assert c[i] == 0.75                        # max confidence of the voxel
+    assert len(scene.own_anchors()[0]) == 1    # teammates' anchors stay out of the own map
+
+
+def test_voxel_memory_is_bounded_and_keeps_the_most_confident():
+    cfg = SceneConfig(voxel_m=0.1, max_anchors=100)
+
+    def build():
+        rng = np.random.default_rng(0)
+        scene = SharedScene(cfg, SIZE)
+        for _ in range(5):
+            scene.add_own_anchors(rng.uniform(0, 10, (400, 3)), rng.uniform(0, 0.9, 400))
+        scene.add_own_anchors(np.array([[5.05, 5.05, 1.05]]), np.array([1.0]))
+        return scene.anchors()
+
+    p, c = build()
+    assert len(p) == 100 and c.max() == 1.0 and c.min() > 0.8
+    p2, c2 = build()                       # eviction is deterministic
+    np.testing.assert_array_equal(p, p2)
+    np.testing.assert_array_equal(c, c2)
+
+
+def test_edges_union_and_bounds():
+    scene = SharedScene(SceneConfig(edge_cell_m=0.05), SIZE)
+    a = np.array([[1.01, 1.01], [2.0, 3.0], [-0.5, 4.0], [50.0, 1.0]])  # the last: far outside
+    assert scene.add_edges(a) == 3
+    assert scene.add_edges(a[:2]) == 0
+    cells = scene.edge_cells()
+    assert len(cells) == 3
+    d = np.abs(cells[:, None] - a[None, :3]).max(axis=2)   # each point within half a cell
+    assert (d.min(axis=0) <= 0.025 + 1e-9).all()
+
+
+# ---------------------------------------------------------------------- alignment
+
+def align(aligner, sender, P, Q, times=8):
+    return [aligner.update(sender, P, Q) for _ in range(times)]
+
+
+def test_aligner_recovers_a_known_offset(clouds):
+    layout, mine, theirs, _ = clouds
+    pivot = np.array([19.0, 10.0])
+    T_true = offset(0.4, -0.3, 4.0, pivot)
+    scene = own_scene(mine)
+    P = to_frame(T_true, theirs[0])
+    acc = align(scene.aligner, 1, P, scene.own_anchors()[0])
+    assert all(acc)
+    d, dyaw = pose_error(scene.aligner.transform(1), T_true, pivot)
+    assert d < 0.05 and dyaw < 0.5
+    # ... and keeps following as the frames drift on
+    T_true2 = offset(0.55, -0.2, 5.0, pivot)
+    align(scene.aligner, 1, to_frame(T_true2, theirs[0]), scene.own_anchors()[0])
+    d, dyaw = pose_error(scene.aligner.transform(1), T_true2, pivot)
+    assert d < 0.05 and dyaw < 0.5
+
+
+def test_alignment_lowers_the_fused_anchor_error(clouds):
+    layout, mine, theirs, _ = clouds
+    T_true = offset(0.4, -0.3, 4.0, np.array([19.0, 10.0]))
+    P = to_frame(T_true, theirs[0])
+    scene = own_scene(mine)
+    align(scene.aligner, 1, P, scene.own_anchors()[0])
+    errors = {}
+    for on in (False, True):
+        fused = own_scene(mine)
+        fused.add_anchors(scene.aligner.apply_xyz(1, P) if on else P, theirs[1], sender=1)
+        errors[on] = anchor_error_m(fused.anchors()[0], layout)
+    assert errors[True] <= 0.5 * errors[False]
+
+
+def test_receive_anchors_registers_then_fuses(clouds):
+    _, mine, theirs, _ = clouds
+    T_true = offset(0.4, -0.3, 4.0, np.array([19.0, 10.0]))
+    scene = own_scene(mine)
+    n_own = len(scene.own_anchors()[0])
+    assert scene.receive_anchors(1, to_frame(T_true, theirs[0]), theirs[1])
+    assert scene.aligner.accepted[1] == 1
+    assert len(scene.anchors()[0]) > n_own == len(scene.own_anchors()[0])
+
+
+def test_aligner_rejects_clouds_without_overlap(clouds):
+    _, mine, _, far = clouds
+    scene = own_scene(mine)
+    P = to_frame(offset(0.4, -0.3, 4.0, np.array([26.0, 4.0])), far[0])
+    assert not any(align(scene.aligner, 2, P, scene.own_anchors()[0], 3))
+    np.testing.assert_array_equal(scene.aligner.transform(2), np.eye(3))
+    # a cloud laid over my map that does not fit it (turned 45 deg) is rejected as well
+    T = offset(-14.0, 5.0, 45.0, np.array([26.0, 4.0]))
+    wrong = np.column_stack([apply_se2(T, far[0][:, :2]), far[0][:, 2]])
+    assert np.hypot(*(wrong[:, :2].mean(axis=0) - (12.0, 9.0))) < 1.0   # over my map
+    assert not any(align(scene.aligner, 2, wrong, scene.own_anchors()[0], 3))
+    np.testing.assert_array_equal(scene.aligner.transform(2), np.eye(3))
+
+
+def test_align_off_stays_identity(clouds):
+    _, mine, theirs, _ = clouds
+    cfg = SceneConfig(align=False)
+    aligner = FrameAligner(cfg)
+    P = to_frame(offset(0.4, -0.3, 4.0, np.array([19.0, 10.0])), theirs[0])
+    assert not any(align(aligner, 1, P, own_scene(mine, cfg).own_anchors()[0], 2))
+    np.testing.assert_array_equal(aligner.transform(1), np.eye(3))
+    np.testing.assert_array_equal(aligner.apply_xy(1, P[:, :2]), P[:, :2])
+
+
+def test_apply_helpers_agree_with_the_transform():
+    aligner = FrameAligner(SceneConfig())
+    aligner._params[4] = np.array([1.0, -2.0, np.pi / 2])
+    np.testing.assert_allclose(aligner.apply_xy(4, [[1.0, 0.0]]), [[1.0, -1.0]], atol=1e-12)
+    np.testing.assert_allclose(aligner.apply_xyz(4, [[1.0, 0.0, 0.7]]), [[1.0, -1.0, 0.7]], atol=1e-12)
+    assert np.isclose(aligner.apply_yaw(4, np.pi), -np.pi / 2)
+    np.testing.assert_array_equal(aligner.transform(9), np.eye(3))
+
+
+def test_a_single_wall_corrects_only_across_it():
+    rng = np.random.default_rng(0)
+    x, z = np.arange(2, 12, 0.1), np.arange(0.15, 1.8, 0.15)
+    wall = np.column_stack([np.repeat(x, len(z)), np.full(x.size * z.size, 5.0), np.tile(z, x.size)])
+    scene = own_scene((wall + rng.normal(0, 0.02, wall.shape), np.ones(len(wall))))
+    P = to_frame(se2(0.4, -0.3, 0.0), wall + rng.normal(0, 0.02, wall.shape))
+    align(scene.aligner, 1, P, scene.own_anchors()[0])
+    cx, cy, cyaw = scene.aligner.correction(1)
+    assert abs(cy + 0.3) < 0.05 and abs(np.degrees(cyaw)) < 0.5
+    assert -0.05 < cx < 0.45      # along the wall: nothing to go by, so no wandering off
