@@ -29,8 +29,11 @@ def train(images, seed, minutes, out, eval_images):
 
     if seed == EVAL_SEED:
         raise click.UsageError(f"seed {EVAL_SEED} is the held-out evaluation seed")
+    command = (f"testbed edges train --images {images} --seed {seed} --minutes {minutes:g}"
+               f" --eval-images {eval_images}" + (f" --out {out}" if out else ""))
     edge_train.train(n_images=images, seed=seed, minutes=minutes,
-                     out=out or edge_train.DEFAULT_OUT, eval_images=eval_images, log=click.echo)
+                     out=out or edge_train.DEFAULT_OUT, eval_images=eval_images,
+                     command=command, log=click.echo)
 
 
 @edges.command("eval")
@@ -50,3 +53,7 @@ def eval_cmd(images, seed, weights, official):
         edge_train.evaluate(weights, images, seed, official=official, log=click.echo)
     except MissingWeightsError as e:
         raise click.ClickException(str(e)) from None
+
+
+if __name__ == "__main__":   # python -m testbed.cli.edges_cmd, before the group is registered
+    edges()

@@ -180,6 +180,31 @@ def reproduce(out, workers, seeds):
     click.echo(f"  report   {page}\n\n{table}")
 
 
+@cli.command()
+@click.argument("world", default="warehouse")
+@click.option("--robots", type=int, default=6)
+@click.option("--mode", type=click.Choice(MODES), default="semantic")
+@click.option("--perception", type=click.Choice(["realistic", "ideal"]), default="realistic")
+@click.option("--steps", type=int, default=60)
+@click.option("--seed", type=int, default=0)
+@click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE")
+@click.option("--json", "as_json", is_flag=True, help="print the figures as JSON")
+def bench(world, robots, mode, perception, steps, seed, overrides, as_json):
+    """Time a fixed scenario stage by stage (real-time factor, memory, pipeline / render)."""
+    from testbed.bench import format_bench, run_bench
+
+    r = run_bench(world, robots, mode, perception, steps, seed, overrides)
+    click.echo(json.dumps(r, indent=2) if as_json else format_bench(r))
+
+
+def _register_optional_commands() -> None:
+    """Commands defined in their own modules (cheap to import: click only)."""
+    from testbed.cli import edges_cmd, localize_cmd
+
+    cli.add_command(localize_cmd.localize)
+    cli.add_command(edges_cmd.edges)
+
+
 def main(argv=None):
     try:
         cli.main(args=argv, prog_name="testbed", standalone_mode=False)

@@ -47,6 +47,7 @@ class Knowledge:
     grid: OccupancyGrid
     objects: ObjectTable
     teammates: dict[int, Teammate] = field(default_factory=dict)
+    scene: object = None    # SharedScene (semantic mode): fused anchors and edges, frame alignment
 
 
 class Agent:

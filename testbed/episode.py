@@ -53,6 +53,11 @@ class EpisodeResult:
     extras: dict = field(default_factory=dict)
 
 
+def _median(values) -> float | None:
+    vals = [v for v in values if v is not None and np.isfinite(v)]
+    return float(np.median(vals)) if vals else None
+
+
 class Carry:
     """Physical pickup (a fixed constraint to the payload point) and delivery."""
 
@@ -211,6 +216,7 @@ class Episode:
         from testbed.comms.talkers import RawTalker, SemanticTalker
         from testbed.perception.anchors import SparseAnchors
         from testbed.scene.fusion import Fusion
+        from testbed.scene.shared_scene import SharedScene
 
         cfg = self.cfg
         raw = cfg.run.mode == "raw"
@@ -226,6 +232,7 @@ class Episode:
                 self.fusions.append(Fusion(a, talker, self.detector, raw_rays))
             else:
                 talker = SemanticTalker(a, self.radio, cfg)
+                a.know.scene = SharedScene(cfg.scene, cfg.world.size)
                 self.fusions.append(Fusion(a, talker))
             self.talkers.append(talker)
 
@@ -283,6 +290,7 @@ class Episode:
                 self.trace.add(step=step, t=t, robot=i, x_true=tx, y_true=ty, yaw_true=tth,
                                x_est=a.pose[0], y_est=a.pose[1], yaw_est=a.pose[2], state=a.state,
                                target=-1 if a.target is None else a.target,
+                               target_truth=self._truth_of(a),
                                carrying=self.carry.carried_by(i) is not None,
                                events=";".join(a.events),
                                discovered=sum(s >= 0 for s in discovered_step),
@@ -341,10 +349,13 @@ class Episode:
             prob = gt_edges(frame.seg, frame.depth, self.camera.K).astype(np.float32)
             mask, origin = edge_bev(prob, static, self.camera.K, a.pose, rb.cam_x, rb.cam_z, p.edge_threshold,
                                     grid=p.edge_grid, cell=p.edge_cell_m)
-            talker.on_edges(bev_cells_to_world(mask, origin, p.edge_cell_m))
+            cells = bev_cells_to_world(mask, origin, p.edge_cell_m)
+            talker.on_edges(cells)
+            a.know.scene.add_edges(cells)
         with self.prof.stage("anchors"):
             pts, conf = self.anchors.extract(static, self.camera.K, a.pose, rb.cam_x, rb.cam_z, stride=2)
             talker.on_anchors(pts, conf)
+            a.know.scene.add_own_anchors(pts, conf)
 
     def _act(self, t: float, step: int, delivered_step: list[int]) -> None:
         for i, a in enumerate(self.agents):
@@ -391,6 +402,37 @@ class Episode:
 
     # ------------------------------------------------------------------ scoring
 
+    def _truth_of(self, a: Agent) -> int:
+        """Scoring: the true target (index) the robot's target entity stands for, -1 none."""
+        e = a.know.objects.get(a.target) if a.target is not None else None
+        if e is None:
+            return -1
+        best, best_d = -1, DISCOVERY_GATE_M
+        for k, (x, y, label) in enumerate(self.layout.targets):
+            d = math.hypot(e.x - x, e.y - y)
+            if label == e.label and d < best_d:
+                best, best_d = k, d
+        return best
+
+    def _scene_metrics(self) -> dict:
+        from testbed.scene import quality
+
+        truth = self.layout.targets
+        wall = self.cfg.world.wall_height
+        ents = [list(a.know.objects.entities.values()) for a in self.agents]
+        out = {
+            "object_error_m": _median([quality.object_error_m(e, truth) for e in ents]),
+            "duplicate_entities": int(max(quality.duplicate_entities(e, truth) for e in ents)),
+            "duplicate_pursuits": int(quality.duplicate_pursuits(self.trace.columns)),
+        }
+        scenes = [a.know.scene for a in self.agents if a.know.scene is not None]
+        if scenes:
+            out["anchor_error_m"] = _median([quality.anchor_error_m(s.anchors()[0], self.layout, wall)
+                                             for s in scenes if len(s.anchors()[0])])
+            out["edge_iou"] = _median([quality.edge_iou(s.edge_cells(), self.layout, self.cfg.scene.edge_cell_m)
+                                       for s in scenes])
+        return out
+
     def _ate_metrics(self) -> dict:
         per = [s.ate() for s in self.sensing]
         if not per or not per[0]:
@@ -424,5 +466,6 @@ class Episode:
             "discovery_to_delivery_steps": float(np.median(lat)) if lat else None,
             "explored_fraction": float(np.mean([a.know.grid.explored_fraction() for a in self.agents])),
             **self._ate_metrics(),
+            **self._scene_metrics(),
             "wall_s": wall,
         }

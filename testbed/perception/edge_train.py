@@ -80,7 +80,7 @@ def train_step(model, opt, rgb: np.ndarray, gt: np.ndarray) -> float:
     opt.zero_grad(set_to_none=True)
     loss.backward()
     opt.step()
-    return float(loss) / len(rgb)
+    return float(loss.detach()) / len(rgb)
 
 
 def new_model(seed: int = 0):
@@ -98,7 +98,7 @@ def train(n_images: int = 2000, seed: int = TRAIN_SEED, minutes: float = 14.0,
           out: str | Path = DEFAULT_OUT, batch: int = 16, crop: tuple[int, int] = (80, 112),
           lr: float = 0.005, weight_decay: float = 1e-4, threads: int = 2,
           eval_images: int = 200, eval_seed: int = EVAL_SEED, official: str | Path | None = None,
-          log=print) -> dict:
+          command: str | None = None, log=print) -> dict:
     """Generate (or load the cached) training set, train for `minutes` of wall clock, save
     the state_dict to `out` and a JSON record beside it (with the held-out scores)."""
     from testbed.perception import edge_data
@@ -145,7 +145,8 @@ def train(n_images: int = 2000, seed: int = TRAIN_SEED, minutes: float = 14.0,
         "variant": VARIANT,
         "data_seed": seed, "n_images": n_images, "resolution": [int(rgb.shape[2]), int(rgb.shape[1])],
         "eval_seed": eval_seed, "eval_images": eval_images,
-        "command": " ".join(shlex.quote(a) for a in sys.argv),
+        "command": command or " ".join(shlex.quote(a) for a in sys.argv),
+        "argv": sys.argv,
         "batch": batch, "crop_hw": list(crop), "lr": lr, "weight_decay": weight_decay,
         "lr_schedule": "cosine over the wall-clock budget", "loss": "pidinet_loss lam=1.1, "
         "1-px ring around edges ignored", "augmentation": "random crop + horizontal flip",

@@ -28,17 +28,29 @@ class Fusion:
         self.detector = detector
         self.raw_rays = raw_rays
 
+    def _xy(self, sender: int, xy) -> np.ndarray:
+        """A point from the sender's estimated frame in mine (identity without a scene)."""
+        xy = np.asarray(xy, float).reshape(-1, 2)
+        scene = self.agent.know.scene
+        return scene.aligner.apply_xy(sender, xy) if scene is not None else xy
+
     def apply(self, sender: int, msg, t: float) -> None:
         a = self.agent
         h = msg.header
+        if isinstance(msg, SemanticUpdate) and msg.anchors is not None and a.know.scene is not None \
+                and len(msg.anchors.points):
+            # register first, so everything else in this message uses the new correction
+            a.know.scene.receive_anchors(sender, msg.anchors.points, msg.anchors.conf, t)
+        hx, hy = self._xy(sender, (h.x, h.y))[0]
         mate = a.know.teammates.get(sender)
         if mate is None:
-            mate = a.know.teammates[sender] = Teammate((h.x, h.y), h.stamp)
+            mate = a.know.teammates[sender] = Teammate((hx, hy), h.stamp)
         if h.stamp >= mate.stamp:
-            mate.xy, mate.stamp = (h.x, h.y), h.stamp
+            mate.xy, mate.stamp = (hx, hy), h.stamp
         mate.heard = t
         if isinstance(msg, Heartbeat):
-            mate.busy, mate.goal = msg.busy, msg.goal
+            mate.busy = msg.busy
+            mate.goal = tuple(self._xy(sender, msg.goal)[0]) if msg.goal is not None else None
         elif isinstance(msg, StatusChange):
             self._status(msg)
         elif isinstance(msg, SemanticUpdate):
@@ -48,19 +60,24 @@ class Fusion:
 
     def _status(self, m: StatusChange) -> None:
         objs = self.agent.know.objects
-        e = Entity(m.entity_id, m.label, m.x, m.y, m.z, 0.0, 0.3, m.status, m.robot_id, m.stamp)
+        x, y = self._xy(m.header.robot_id, (m.x, m.y))[0]
+        e = Entity(m.entity_id, m.label, x, y, m.z, 0.0, 0.3, m.status, m.robot_id, m.stamp)
         merged = objs.merge(e)
         self.talker.heard([merged])
 
     def _semantic(self, m: SemanticUpdate) -> None:
         a = self.agent
-        merged = [a.know.objects.merge(e) for e in m.objects]
+        sender = m.header.robot_id
+        scene = a.know.scene
+        merged = [a.know.objects.merge(self._entity_in_my_frame(sender, e)) for e in m.objects]
         if merged:
             self.talker.heard(merged)
         grid = a.know.grid
         if m.edges is not None and m.edges.mask.any():
-            cells = edge_cells_world(m.edges)
-            origin = np.array([m.header.x, m.header.y])
+            cells = self._xy(sender, edge_cells_world(m.edges))
+            origin = self._xy(sender, (m.header.x, m.header.y))[0]
+            if scene is not None:
+                scene.add_edges(cells)
             near = np.hypot(*(cells - origin).T) < EDGE_FREE_RANGE_M
             if near.any():
                 grid.integrate_rays(origin, cells[near], np.ones(int(near.sum()), bool))
@@ -68,10 +85,20 @@ class Fusion:
                 grid.mark_occupied(cells[~near])
         if m.anchors is not None and len(m.anchors.points):
             p = m.anchors.points
+            if scene is not None:
+                p = scene.aligner.apply_xyz(sender, p)
             self.talker.heard_anchors(p)
             band = (p[:, 2] > FLOOR_Z) & (p[:, 2] < OBSTACLE_TOP_Z)
             if band.any():
                 grid.mark_occupied(p[band, :2], weight=0.5)
+
+    def _entity_in_my_frame(self, sender: int, e: Entity) -> Entity:
+        scene = self.agent.know.scene
+        if scene is None:
+            return e
+        x, y = scene.aligner.apply_xy(sender, np.array([[e.x, e.y]]))[0]
+        return Entity(e.id, e.label, float(x), float(y), e.z, float(scene.aligner.apply_yaw(sender, e.theta)),
+                      e.sigma, e.status, e.claimer, e.stamp)
 
     def _raw(self, m: RawPayload, t: float) -> None:
         if m.depth_mm is None:

@@ -13,3 +13,4 @@ class SceneConfig(Section):
     align_min_overlap: int = Field(40, ge=3, description="matched anchors needed to accept a frame correction")
     align_max_rmse_m: float = Field(0.08, gt=0, description="max point-to-plane RMSE of an accepted registration")
     align_gain: float = Field(0.5, gt=0, le=1, description="blend of an accepted registration into the correction")
+    align_period_s: float = Field(5.0, ge=0, description="register a sender's anchors at most this often")

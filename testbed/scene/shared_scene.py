@@ -371,6 +371,7 @@ class SharedScene:
         self._all = VoxelAnchors(cfg.voxel_m, cfg.max_anchors)    # own + teammates
         self._edges = EdgeLayer(self.size, cfg.edge_cell_m)
         self.aligner = FrameAligner(cfg)
+        self._last_align: dict[int, float] = {}
 
     # ------------------------------------------------------------------ anchors
 
@@ -382,10 +383,14 @@ class SharedScene:
         """A teammate's anchors, already in this robot's frame."""
         self._all.add(points, conf)
 
-    def receive_anchors(self, sender: int, points: np.ndarray, conf: np.ndarray) -> bool:
-        """A teammate's anchors in *its* frame: update the correction from them, then fuse
-        them under it. Returns whether the registration was accepted."""
-        accepted = self.aligner.update(sender, points, self._own.points()[0])
+    def receive_anchors(self, sender: int, points: np.ndarray, conf: np.ndarray, t: float = 0.0) -> bool:
+        """A teammate's anchors in *its* frame: update the correction from them (at most every
+        cfg.align_period_s per sender: frames drift slowly, registration is not free), then
+        fuse them under it. Returns whether a registration was made and accepted."""
+        accepted = False
+        if t - self._last_align.get(sender, -np.inf) >= self.cfg.align_period_s:
+            self._last_align[sender] = t
+            accepted = self.aligner.update(sender, points, self._own.points()[0])
         self.add_anchors(self.aligner.apply_xyz(sender, points), conf, sender)
         return accepted
 
