@@ -165,7 +165,7 @@ class Episode:
         self._make_radio()
         self.sensing = self._make_sensing()
         self.proximity = ProximityRing(self.world.client, self.world.target_ids, self.seeds.sensors,
-                                       0.01 * cfg.noise.scale)
+                                       0.01 * cfg.noise.scale, start_m=cfg.robot.radius)
         for a, rb in zip(self.agents, self.robots):
             a.pose = rb.true_pose()   # every robot knows where it starts
         self.trace = Trace()
@@ -259,7 +259,7 @@ class Episode:
         step = 0
         for step in range(1, cfg.run.max_steps + 1):
             for _ in range(ticks):
-                ranges = self.proximity.read([rb.true_pose() for rb in self.robots])
+                ranges = self.proximity.read([rb.true_pose() for rb in self.robots], self.robot_ids)
                 for a, rb, rg in zip(self.agents, self.robots, ranges):
                     a.proximity = rg
                     rb.command(*a.control(t, dt))
