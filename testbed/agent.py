@@ -79,6 +79,7 @@ class Agent:
         self.touched: set[int] = set()    # entities this robot observed since its last message
         self.status_news: list[int] = []  # entities whose status this robot changed
         self.cov = np.zeros((3, 3))
+        self.last_t = 0.0
 
     def pose_cov(self) -> np.ndarray:
         return self.cov
@@ -147,13 +148,14 @@ class Agent:
         """Once per step: claims, goal choice, and replanning when due."""
         if not self.alive:
             return
+        self.last_t = t
         objs = self.know.objects
+        self._lapse_claims(t)
         if self.state == "fetch":
             e = objs.get(self.target)
             if e is not None:
                 self.target = e.id   # follow a merge of duplicate ids
-            if e is None or e.id in objs.gone or e.status >= Status.CARRIED or (
-                    e.status == Status.CLAIMED and e.claimer != self.id):
+            if e is None or e.id in objs.gone or e.status >= Status.DELIVERED or e.claimer != self.id:
                 self.events.append(f"abandon:{self.target}")
                 self._drop_task()
         if self.state in ("explore", "idle"):
@@ -161,6 +163,21 @@ class Agent:
         replan = (t - self.last_plan_t >= self.co.replan_s) or self.path is None
         if replan:
             self._plan(t)
+
+    def _lapse_claims(self, t: float) -> None:
+        """A claim or a load whose holder has been silent too long returns to the pool; a lost
+        load is looked for where its holder was last heard of."""
+        timeout = self.co.claim_timeout_s
+        for e in list(self.know.objects.entities.values()):
+            if e.claimer < 0 or e.claimer == self.id or e.status >= Status.DELIVERED:
+                continue
+            mate = self.know.teammates.get(e.claimer)
+            last = mate.heard if mate is not None else e.stamp
+            if t - last > timeout:
+                if e.status == Status.CARRIED and mate is not None:
+                    e.x, e.y = mate.xy
+                self.know.objects.release(e, t)
+                self.events.append(f"lapse:{e.id}")
 
     def _try_claim(self, t: float) -> None:
         objs = self.know.objects
@@ -174,7 +191,8 @@ class Agent:
         if tid is None:
             return
         e = objs.entities[tid]
-        objs.set_status(e, Status.CLAIMED, self.id, t)
+        # a dropped load stays "carried" (statuses never go back); it just gets a new holder
+        objs.set_status(e, max(Status.CLAIMED, e.status), self.id, t)
         if e.claimer == self.id:
             self.state, self.target, self.path, self.misses = "fetch", tid, None, 0
             self.events.append(f"claim:{tid}")
@@ -189,9 +207,13 @@ class Agent:
                     out.append(m.goal)
         return out
 
+    def silent(self, mate: Teammate) -> bool:
+        """Not heard from for the claim timeout: maybe dead, and then an obstacle."""
+        return self.last_t - mate.heard > self.co.claim_timeout_s
+
     def _teammate_block(self, grid: OccupancyGrid) -> np.ndarray | None:
         near = [m.xy for j, m in self.know.teammates.items()
-                if j != self.id and math.dist(m.xy, self.pose[:2]) < 4.0]
+                if j != self.id and (math.dist(m.xy, self.pose[:2]) < 4.0 or self.silent(m))]
         if not near:
             return None
         mask = np.zeros((grid.nx, grid.ny), bool)

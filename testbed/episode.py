@@ -258,6 +258,7 @@ class Episode:
         wall0 = time.perf_counter()
         step = 0
         for step in range(1, cfg.run.max_steps + 1):
+            self._faults(step, t)
             for _ in range(ticks):
                 ranges = self.proximity.read([rb.true_pose() for rb in self.robots], self.robot_ids)
                 for a, rb, rg in zip(self.agents, self.robots, ranges):
@@ -335,6 +336,16 @@ class Episode:
             if k >= 0 and discovered_step[k] < 0:
                 discovered_step[k] = step
 
+    def _faults(self, step: int, t: float) -> None:
+        """Fault injection from config: a robot dies (stops, drops its load, falls silent)."""
+        f = self.cfg.faults
+        if step == f.kill_step and 0 <= f.kill_robot < len(self.agents):
+            a = self.agents[f.kill_robot]
+            a.alive, a.state = False, "dead"
+            a.events.append("killed")
+            self.robots[f.kill_robot].stop()
+            self.carry.drop(f.kill_robot)
+
     def _feed_talker(self, i: int, frame, seen) -> None:
         """The semantics this frame adds to robot i's next messages (or its raw frame)."""
         from testbed.perception.edges import bev_cells_to_world, edge_bev, gt_edges
@@ -379,7 +390,7 @@ class Episode:
         if mode == "oracle":
             for a in self.agents:
                 if a.alive:
-                    a.know.teammates[a.id] = Teammate(tuple(a.pose[:2]), t, a.busy(), a.goal)
+                    a.know.teammates[a.id] = Teammate(tuple(a.pose[:2]), t, a.busy(), a.goal, heard=t)
         if self.radio is None:
             for a in self.agents:
                 a.take_touched(), a.take_status_news()

@@ -42,7 +42,8 @@ class IdealSensing:
         with ep.prof.stage("detection"):
             dets = ideal_detections(seg, ep.world.target_ids, ep.world.target_labels, ep.world.target_positions(),
                                     ep.carry.on_floor(), eye, ep.cfg.perception.detect_range_m)
-        return Seen(frame.rgb, depth, dets, np.isin(seg, ep.target_ids), np.isin(seg, ep.robot_ids))
+        moving = [rb.body for rb, other in zip(ep.robots, ep.agents) if other.alive]
+        return Seen(frame.rgb, depth, dets, np.isin(seg, ep.target_ids), np.isin(seg, moving))
 
     def ate(self) -> dict:
         return {}
@@ -108,7 +109,7 @@ class RealisticSensing:
 
     def _teammate_pixels(self, depth, pose, agent) -> np.ndarray:
         """Pixels whose point lies near a teammate's last known position."""
-        mates = [m.xy for j, m in agent.know.teammates.items() if j != agent.id]
+        mates = [m.xy for j, m in agent.know.teammates.items() if j != agent.id and not agent.silent(m)]
         mask = np.zeros(depth.shape, bool)
         if not mates:
             return mask
