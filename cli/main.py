@@ -197,12 +197,14 @@ def bench(world, robots, mode, perception, steps, seed, overrides, as_json):
     click.echo(json.dumps(r, indent=2) if as_json else format_bench(r))
 
 
-def _register_optional_commands() -> None:
+def _register_commands_from_modules() -> None:
     """Commands defined in their own modules (cheap to import: click only)."""
-    from testbed.cli import edges_cmd, localize_cmd
+    from testbed.cli import edges_cmd
 
-    cli.add_command(localize_cmd.localize)
     cli.add_command(edges_cmd.edges)
+
+
+_register_commands_from_modules()
 
 
 def main(argv=None):

@@ -170,6 +170,7 @@ class Episode:
             a.pose = rb.true_pose()   # every robot knows where it starts
         self.trace = Trace()
         self.prof = Profiler(cfg.run.profile)
+        self.edge_net = None
 
     # ------------------------------------------------------------------ setup
 
@@ -310,6 +311,7 @@ class Episode:
                              [np.array(pth) for pth in true_paths], [np.array(pth) for pth in est_paths])
 
     def _camera_round(self, t: float, step: int, discovered_step: list[int]) -> None:
+        batch = []
         for i, (a, rb, sense) in enumerate(zip(self.agents, self.robots, self.sensing)):
             if not a.alive:
                 continue
@@ -320,8 +322,9 @@ class Episode:
             self._score_discovery(seen.detections, step, discovered_step)
             with self.prof.stage("mapping"):
                 a.on_frame(seen.depth, seen.detections, t, targets=seen.targets, teammates=seen.teammates)
-            if self.radio is not None:
-                self._feed_talker(i, frame, seen)
+            batch.append((i, frame, seen))
+        if self.radio is not None and batch:
+            self._feed_talkers(batch)
 
     def _score_discovery(self, dets: list[Detection], step: int, discovered_step: list[int]) -> None:
         """Ground truth, for scoring only: which true target each detection found."""
@@ -346,18 +349,40 @@ class Episode:
             self.robots[f.kill_robot].stop()
             self.carry.drop(f.kill_robot)
 
-    def _feed_talker(self, i: int, frame, seen) -> None:
-        """The semantics this frame adds to robot i's next messages (or its raw frame)."""
-        from testbed.perception.edges import bev_cells_to_world, edge_bev, gt_edges
+    def _edge_probabilities(self, batch) -> list[np.ndarray]:
+        """Edge maps for a camera round: PiDiNet on the noisy RGB of every robot at once
+        (realistic), or the ground-truth edges from segmentation and depth (ideal)."""
+        from testbed.perception.edges import canny_edges, gt_edges
+
+        p = self.cfg.perception
+        if p.mode == "ideal":
+            return [gt_edges(f.seg, f.depth, self.camera.K).astype(np.float32) for _, f, _ in batch]
+        if p.edge_model == "canny":
+            return [canny_edges(s.rgb) for _, _, s in batch]
+        if self.edge_net is None:
+            from testbed.perception.pidinet import EdgeDetector
+
+            self.edge_net = EdgeDetector(p.edge_model, threads=self.cfg.run.threads)
+        return list(self.edge_net.predict(np.stack([s.rgb for _, _, s in batch])))
+
+    def _feed_talkers(self, batch) -> None:
+        if self.cfg.run.mode == "raw":
+            for i, _frame, seen in batch:
+                self.talkers[i].on_frame(seen.rgb, seen.depth)
+            return
+        with self.prof.stage("edges"):
+            probs = self._edge_probabilities(batch)
+        for (i, frame, seen), prob in zip(batch, probs):
+            self._feed_talker(i, seen, prob)
+
+    def _feed_talker(self, i: int, seen, prob: np.ndarray) -> None:
+        """The semantics this frame adds to robot i's next messages."""
+        from testbed.perception.edges import bev_cells_to_world, edge_bev
 
         talker, a, rb = self.talkers[i], self.agents[i], self.robots[i]
-        if self.cfg.run.mode == "raw":
-            talker.on_frame(seen.rgb, seen.depth)
-            return
         static = np.where(seen.targets | seen.teammates, np.nan, seen.depth)
         p = self.cfg.perception
         with self.prof.stage("edges"):
-            prob = gt_edges(frame.seg, frame.depth, self.camera.K).astype(np.float32)
             mask, origin = edge_bev(prob, static, self.camera.K, a.pose, rb.cam_x, rb.cam_z, p.edge_threshold,
                                     grid=p.edge_grid, cell=p.edge_cell_m)
             cells = bev_cells_to_world(mask, origin, p.edge_cell_m)
