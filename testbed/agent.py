@@ -151,6 +151,7 @@ class Agent:
         self.last_t = t
         objs = self.know.objects
         self._lapse_claims(t)
+        self._orphan_claims(t)
         if self.state == "fetch":
             e = objs.get(self.target)
             if e is not None:
@@ -163,6 +164,20 @@ class Agent:
         replan = (t - self.last_plan_t >= self.co.replan_s) or self.path is None
         if replan:
             self._plan(t)
+
+    def _release(self, eid: int, t: float) -> None:
+        """Give up my claim and tell the team, so nobody waits for me."""
+        e = self.know.objects.get(eid)
+        if e is not None and e.claimer == self.id and e.status < Status.DELIVERED:
+            self.know.objects.release(e, t)
+            self.status_news.append(e.id)
+            self.events.append(f"release:{e.id}")
+
+    def _orphan_claims(self, t: float) -> None:
+        """Claims in my name that I am not acting on (an echo of an old claim): release."""
+        for e in list(self.know.objects.entities.values()):
+            if e.claimer == self.id and e.status < Status.DELIVERED and e.id != self.target:
+                self._release(e.id, t)
 
     def _lapse_claims(self, t: float) -> None:
         """A claim or a load whose holder has been silent too long returns to the pool; a lost
@@ -257,7 +272,7 @@ class Agent:
             self.unreachable += 1
             if self.unreachable >= UNREACHABLE_LIMIT:
                 self.skip_until[self.target] = t + SKIP_S
-                self.know.objects.release(self.know.objects.get(self.target), t)
+                self._release(self.target, t)
                 self._drop_task()
                 return self._plan(t)
         else:

@@ -424,7 +424,8 @@ def _parts(msg, compress: bool) -> tuple[int, list[tuple[str, bytes]]]:
         return TYPE_CLAIM, [("header", hdr), ("claims", body)]
     if isinstance(msg, StatusChange):
         body = _STATUS.pack(_int(msg.entity_id, 0, 2**32 - 1, "entity_id"), _int(int(msg.status), 0, 3, "status"),
-                            _int(msg.robot_id, 0, 255, "robot_id"), _float(msg.stamp, "stamp"),
+                            # the holder, -1 (released) to 254, sent as holder + 1
+                            _int(msg.robot_id, -1, 254, "robot_id") + 1, _float(msg.stamp, "stamp"),
                             *(_f32(v, "position") for v in (msg.x, msg.y, msg.z)))
         return TYPE_STATUS, [("header", hdr), ("status", body + _label_bytes(msg.label))]
     if isinstance(msg, Heartbeat):
@@ -459,7 +460,7 @@ def _dec_body(kind: int, r: _Reader, version: int):
         _finite((stamp, x, y, z), "status")
         if status > 3:
             raise CodecError("bad status")
-        return StatusChange(header, entity, Status(status), robot, stamp, x, y, z, r.label())
+        return StatusChange(header, entity, Status(status), robot - 1, stamp, x, y, z, r.label())
     if kind == TYPE_HEARTBEAT:
         flags, target = r.unpack(_HEARTBEAT)
         if flags > 3:

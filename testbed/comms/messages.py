@@ -109,7 +109,7 @@ class StatusChange(_ArrayEq):
     header: Header
     entity_id: int
     status: Status
-    robot_id: int
+    robot_id: int               # the holder (claimer or carrier); -1 when released
     stamp: float
     x: float
     y: float

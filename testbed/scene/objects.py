@@ -99,8 +99,15 @@ class ObjectTable:
             e.status, e.claimer, e.stamp = Status(status), claimer, stamp
             return True
         if status == e.status and status in (Status.CLAIMED, Status.CARRIED) and claimer != e.claimer:
+            if stamp < e.stamp and e.claimer < 0:
+                return False    # a claim older than its release: stale news
+            if claimer < 0:     # a release (lapsed claim, dropped load), newer than the claim
+                if stamp > e.stamp:
+                    e.claimer, e.stamp = -1, stamp
+                    return True
+                return False
             cand = Entity(e.id, e.label, e.x, e.y, e.z, e.theta, e.sigma, status, claimer, stamp)
-            if claimer >= 0 and (e.claimer < 0 or _claim_wins(cand, e)):
+            if e.claimer < 0 or _claim_wins(cand, e):
                 e.claimer, e.stamp = claimer, stamp
                 return True
         return False
