@@ -12,6 +12,10 @@ class EstimationConfig(Section):
     icp_min_range_m: float = Field(0.3, ge=0)
     icp_voxel_m: float = Field(0.1, gt=0)
     floor_cut_m: float = Field(0.08, ge=0, description="drop points below this height (robot frame)")
+    floor_cut_slope: float = Field(
+        0.0, ge=0, description="the floor cut rises by this much per metre of range [m/m]")
+    floor_level: bool = Field(True, description="level each cloud on its floor plane first "
+                              "(the base pitches on its casters)")
     ceiling_cut_m: float = Field(2.0, gt=0, description="drop points above this height")
     min_points: int = Field(150, ge=3, description="fewer points: registration is degenerate")
     gate_chi2: float = Field(11.34, gt=0, description="Mahalanobis gate, chi2 3 dof 99%")
