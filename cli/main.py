@@ -199,9 +199,10 @@ def bench(world, robots, mode, perception, steps, seed, overrides, as_json):
 
 def _register_commands_from_modules() -> None:
     """Commands defined in their own modules (cheap to import: click only)."""
-    from testbed.cli import edges_cmd
+    from testbed.cli import edges_cmd, localize_cmd
 
     cli.add_command(edges_cmd.edges)
+    cli.add_command(localize_cmd.localize)
 
 
 _register_commands_from_modules()

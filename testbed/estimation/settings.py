@@ -14,7 +14,7 @@ class EstimationConfig(Section):
     floor_cut_m: float = Field(0.08, ge=0, description="drop points below this height (robot frame)")
     floor_cut_slope: float = Field(
         0.0, ge=0, description="the floor cut rises by this much per metre of range [m/m]")
-    floor_level: bool = Field(True, description="level each cloud on its floor plane first "
+    floor_level: bool = Field(False, description="level each cloud on its floor plane first "
                               "(the base pitches on its casters)")
     ceiling_cut_m: float = Field(2.0, gt=0, description="drop points above this height")
     min_points: int = Field(150, ge=3, description="fewer points: registration is degenerate")
