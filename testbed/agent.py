@@ -16,6 +16,7 @@ from testbed.coordination.grid import OccupancyGrid
 from testbed.perception.detection import Detection
 from testbed.perception.mapping import ColumnRays
 from testbed.scene.objects import ObjectTable
+from testbed.sensors.proximity import ANGLES as RING_ANGLES
 from testbed.types import Status
 
 STUCK_WINDOW_S = 8.0
@@ -290,10 +291,8 @@ class Agent:
         """Slow, then stop, for anything close in the direction of travel (ring sensor)."""
         if self.proximity is None or v == 0.0:
             return v
-        from testbed.sensors.proximity import N_RAYS
-        angles = np.linspace(-np.pi, np.pi, N_RAYS, endpoint=False)
         ahead = 0.0 if v > 0 else np.pi
-        diff = np.abs((angles - ahead + np.pi) % (2 * np.pi) - np.pi)
+        diff = np.abs((RING_ANGLES - ahead + np.pi) % (2 * np.pi) - np.pi)
         near = float(self.proximity[diff <= SAFETY_HALF_ANGLE].min())
         if near < SAFETY_STOP_M:
             return 0.0

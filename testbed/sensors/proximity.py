@@ -9,6 +9,7 @@ import pybullet as p
 N_RAYS = 16
 HEIGHT_M = 0.15     # through the robots' bodies and the shelves' bases
 RANGE_M = 1.5
+ANGLES = np.linspace(-np.pi, np.pi, N_RAYS, endpoint=False)   # ray bearings in the robot frame
 
 
 class ProximityRing:
@@ -18,14 +19,13 @@ class ProximityRing:
         self.ignore = set(int(i) for i in ignore_ids)   # targets: meant to be approached
         self.rng = rng
         self.noise_std = noise_std
-        self.angles = np.linspace(-np.pi, np.pi, N_RAYS, endpoint=False)
 
     def read(self, poses: list[tuple[float, float, float]], bodies: list[int]) -> np.ndarray:
         """Free distance (from the footprint) along each ray, robots x rays, inf beyond range.
         A ray that starts inside its own robot's body (a corner) sees nothing."""
         if not poses:
             return np.zeros((0, N_RAYS))
-        a = np.array([th for _, _, th in poses])[:, None] + self.angles[None, :]
+        a = np.array([th for _, _, th in poses])[:, None] + ANGLES[None, :]
         xy = np.array([(x, y) for x, y, _ in poses])[:, None, :]
         d = np.stack([np.cos(a), np.sin(a)], axis=-1)
         start = xy + self.start_m * d
@@ -43,8 +43,3 @@ class ProximityRing:
             finite = np.isfinite(out)
             out[finite] = np.maximum(out[finite] + self.rng.normal(0, self.noise_std, finite.sum()), 0.0)
         return out
-
-    def sector_min(self, ranges: np.ndarray, centre: float, half_width: float) -> float:
-        diff = (self.angles - centre + np.pi) % (2 * np.pi) - np.pi
-        sel = np.abs(diff) <= half_width
-        return float(ranges[sel].min()) if sel.any() else np.inf
