@@ -7,12 +7,20 @@ import click
 
 @click.command()
 @click.argument("world", default="warehouse")
-@click.option("--seeds", type=int, default=5, help="seeds 0..N-1")
-@click.option("--route", "route_m", type=float, default=120.0, help="route length [m]")
-@click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE")
-@click.option("--out", type=click.Path(), default=None, help="write localize.json and a trajectory plot here")
+@click.option("--seeds", type=click.IntRange(min=1), default=5, show_default=True,
+              help="run seeds 0..N-1")
+@click.option("--route", "route_m", type=click.FloatRange(min=1.0), default=120.0,
+              show_default=True, help="route length [m]")
+@click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE",
+              help="config override, e.g. noise.scale=0 (repeatable)")
+@click.option("--out", type=click.Path(file_okay=False), default=None,
+              help="write localize.json and localize_traj.png (first seed) here")
 def localize(world, seeds, route_m, overrides, out):
-    """Localization benchmark: ATE of EKF, odometry and ICP on a fixed route."""
+    """Localization benchmark: one robot drives a fixed route on its true pose; ATE and drift
+    of EKF, odometry and ICP per seed and their median, and the per-frame stage costs."""
     from testbed.estimation.localize_bench import run_localize
 
-    run_localize(world, tuple(range(seeds)), overrides, out, route_m=route_m, echo=click.echo)
+    summary = run_localize(world, tuple(range(seeds)), list(overrides), out, route_m=route_m,
+                           echo=click.echo)
+    for path in summary.get("files", []):
+        click.echo(f"wrote {path}")

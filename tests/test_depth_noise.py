@@ -67,11 +67,21 @@ def test_disparity_quantisation_steps():
 def test_lateral_jitter_spread():
     cols = np.arange(W, dtype=np.float32)
     ramp = np.tile(1.0 + 0.01 * cols, (H, 1)).astype(np.float32)  # depth grows 1 cm a column
-    out = noise(**dict(NO_NOISE, lateral_px=0.8)).apply(ramp)
+    K_kinect = Intrinsics(W, H, 585.0, 585.0, (W - 1) / 2, (H - 1) / 2)  # the reference focal
+    out = DepthNoise(DepthNoiseConfig(**dict(NO_NOISE, lateral_px=0.8)), K_kinect, 1.0,
+                     np.random.default_rng(0)).apply(ramp)
     shift = ((out - ramp) / 0.01)[:, 5:-5]
     assert np.allclose(shift, np.rint(shift), atol=1e-2)  # nearest-pixel sampling
     # std of a rounded N(0, 0.8) is about sqrt(0.8^2 + 1/12)
     assert shift.std() == pytest.approx(np.sqrt(0.64 + 1 / 12), rel=0.05)
+
+
+def test_lateral_sigma_is_an_angle():
+    """0.8 px of the 640x480 Kinect is 0.8 * fx / 585 px of a smaller rendered image."""
+    small = Intrinsics.from_fov(128, 96, 80.0)
+    n = DepthNoise(DepthNoiseConfig(lateral_px=0.8), small, 1.0, np.random.default_rng(0))
+    assert n.lateral_sigma_px == pytest.approx(0.8 * small.fx / 585.0)
+    assert n.lateral_sigma_px < 0.1
 
 
 def test_scale_zero_is_identity_except_clipping():

@@ -153,20 +153,34 @@ def test_too_few_empty_nan_inputs_do_not_crash():
 
 def test_kiss_icp_exception_is_caught(monkeypatch):
     fe = IcpFrontEnd(EstimationConfig())
+    fe.register(cloud((2.0, 3.0, 0.0)), np.zeros(3))  # first frame: builds the map
 
     def boom(*a, **k):
         raise RuntimeError("boom")
-    monkeypatch.setattr(fe.icp, "register_frame", boom)
+    monkeypatch.setattr(fe.icp.registration, "align_points_to_map", boom)
     r = fe.register(cloud((2.0, 3.0, 0.0)), np.array([0.1, 0.0, 0.0]))
     assert not r.ok and r.reason.startswith("icp_error")
     assert fe.pose == pytest.approx([0.1, 0.0, 0.0])
 
     def nan_pose(*a, **k):
-        fe.icp.last_pose = np.full((4, 4), np.nan)
-    monkeypatch.setattr(fe.icp, "register_frame", nan_pose)
+        return np.full((4, 4), np.nan)
+    monkeypatch.setattr(fe.icp.registration, "align_points_to_map", nan_pose)
     r = fe.register(cloud((2.0, 3.0, 0.0)), np.array([0.1, 0.0, 0.0]))
     assert not r.ok and r.reason.startswith("icp_error")
     assert fe.pose == pytest.approx([0.2, 0.0, 0.0])
+
+
+def test_result_far_from_the_prior_is_refused():
+    """A registration many sigmas from a confident prior is refused and the frame follows the
+    prior (and is mapped there)."""
+    fe = IcpFrontEnd(EstimationConfig())
+    a = np.array([2.0, 3.0, 0.3])
+    true_delta = np.array([0.30, 0.03, 0.10])
+    fe.register(cloud(a), np.zeros(3))
+    prior = true_delta + np.array([0.0, 0.0, 0.05])   # 50 mrad off, claimed good to 1 mrad
+    r = fe.register(cloud(compose(a, true_delta)), prior, np.diag([1e-6, 1e-6, 1e-6]))
+    assert not r.ok and r.reason == "disagrees_with_prior"
+    assert fe.pose == pytest.approx(prior)
 
 
 def _drive(cfg, frames, odom_bias, boxes=None):

@@ -1,13 +1,36 @@
-"""Short runs of the localization benchmark on `small` (the warehouse run is a benchmark)."""
-from testbed.estimation.localize_bench import run_localize
+"""Short runs of the localization benchmark on `small` (the warehouse run is a benchmark,
+`testbed localize warehouse`, not a test)."""
+import math
+
+import numpy as np
+
+from testbed.estimation.localize_bench import lanes, route_waypoints, run_localize
+
+ROUTE_M = 15.0
+
+
+def test_route_snakes_through_the_lanes():
+    from testbed import config
+
+    cfg = config.load("warehouse")
+    ys, xw, xe = lanes(cfg.world)
+    assert len(ys) == cfg.world.shelves.rows + 1          # below, between and above the rows
+    assert np.allclose(np.diff(ys), cfg.world.shelves.spacing)
+    wps = route_waypoints(cfg.world, (2.0, 4.3))
+    length = sum(math.dist(a, b) for a, b in zip(wps[:-1], wps[1:]))
+    assert length > 100.0 and xw < cfg.world.shelves.x0 and xe > cfg.world.shelves.x1
 
 
 def test_noiseless_estimate_follows_the_truth():
-    s = run_localize("small", seeds=(0,), overrides=["noise.scale=0"], route_m=15.0, echo=None)
-    m = s["median"]
+    s = run_localize("small", seeds=(0,), overrides=["noise.scale=0"], route_m=ROUTE_M, echo=None)
+    m = s["per_seed"][0]
+    assert m["distance_m"] > 0.85 * ROUTE_M and m["frames"] > 40
     assert m["ate_odom_m"] < 0.01 and m["ate_ekf_m"] < 0.01
 
 
-def test_ekf_beats_odometry_at_nominal_noise():
-    s = run_localize("small", seeds=(0,), route_m=15.0, echo=None)
-    assert s["per_seed"][0]["ate_ekf_m"] <= 1.1 * s["per_seed"][0]["ate_odom_m"]
+def test_ekf_not_worse_than_odometry_at_nominal_noise():
+    # 40 m: over the first 15 m the odometry has not drifted past ICP's map error yet.
+    s = run_localize("small", seeds=(0,), route_m=40.0, echo=None)
+    m = s["per_seed"][0]
+    assert m["accepted"] > 0.5 * m["frames"]
+    assert m["ate_ekf_m"] <= 1.1 * m["ate_odom_m"]

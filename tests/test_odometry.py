@@ -119,7 +119,7 @@ def test_covariance_psd_and_consistent_with_noise():
     assert st.cov.shape == (3, 3)
     assert np.all(np.linalg.eigvalsh(st.cov) > 0)
     still = odo(scale=0.0).step(0.5, 0.6, 0.1).cov
-    assert np.trace(still) < 1e-6 < np.trace(st.cov)  # scale 0: tick quantisation only
+    assert np.trace(still) < 1e-9 < np.trace(st.cov)  # scale 0: no noise term left
 
 
 def test_same_seed_is_deterministic():

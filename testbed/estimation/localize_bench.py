@@ -231,6 +231,10 @@ def run_seed(cfg, route_m: float, threads: int = 1) -> dict:
         "rejected_gate": c.rejected_gate, "rejected_odom": c.rejected_odom, "failed": c.failed,
     }
     for k in ("ekf", "odom", "icp"):
+        if k == "icp" and loc.icp is None:  # no ICP track to score
+            res.update(ate_icp_m=float("nan"), drift_icp_pct=float("nan"),
+                       max_err_icp_m=float("nan"))
+            continue
         res[f"ate_{k}_m"] = ate_rmse(true, track[k])
         res[f"drift_{k}_pct"] = drift_percent(true, track[k], dist)
         res[f"max_err_{k}_m"] = float(np.max(np.hypot(*(true[:, :2] - track[k][:, :2]).T)))

@@ -14,7 +14,7 @@ class EstimationConfig(Section):
     floor_cut_m: float = Field(0.08, ge=0, description="drop points below this height (robot frame)")
     floor_cut_slope: float = Field(
         0.0, ge=0, description="the floor cut rises by this much per metre of range [m/m]")
-    floor_level: bool = Field(False, description="level each cloud on its floor plane first "
+    floor_level: bool = Field(True, description="level each cloud on its floor plane first "
                               "(the base pitches on its casters)")
     ceiling_cut_m: float = Field(2.0, gt=0, description="drop points above this height")
     min_points: int = Field(150, ge=3, description="fewer points: registration is degenerate")
@@ -25,13 +25,16 @@ class EstimationConfig(Section):
         0.05, gt=0, description="below this min/max eigenvalue ratio of the horizontal normal "
         "scatter (point-to-plane information on x, y) a frame is degenerate")
     icp_update: Literal["relative", "absolute"] = Field(
-        "relative", description="EKF update with the ICP increment between frames (relative, "
+        "absolute", description="EKF update with the ICP increment between frames (relative, "
         "stochastic cloning) or with the absolute ICP pose")
     icp_rel_sigma_xy: float = Field(0.02, gt=0, description="std of one ICP increment [m]")
     icp_rel_sigma_theta: float = Field(0.007, gt=0, description="std of one ICP increment [rad]")
     icp_odom_gate_k: float = Field(
         4.0, gt=0, description="reject ICP increments more than this many sigmas "
         "(odometry + ICP) from the odometry increment")
+    icp_reanchor_after: int = Field(
+        3, ge=1, description="absolute updates: after this many EKF-gated frames in a row the "
+        "ICP frame is moved so that its track continues from the filter's pose")
     icp_planar: bool = Field(True, description="project each ICP pose to SE2 (x, y, yaw)")
     icp_initial_threshold_m: float = Field(0.5, gt=0,
                                            description="KISS-ICP adaptive threshold start")
@@ -48,7 +51,7 @@ class EstimationConfig(Section):
     heading_bias_walk: float = Field(0.001, ge=0,
                                      description="random walk of that bias [rad/m/sqrt(m)]")
     odom_cov_inflation: float = Field(
-        1.0, gt=0, description="multiplies the odometry covariance (its systematic part is "
+        5.0, gt=0, description="multiplies the odometry covariance (its systematic part is "
         "correlated over ticks)")
     normal_neighbours: int = Field(8, ge=3, description="neighbours for the 2D normals of the "
                                    "degeneracy test")

@@ -4,6 +4,13 @@ Order of the terms, as in a structured-light sensor: lateral jitter (the pattern
 a slightly wrong pixel), axial noise on the depth found there, quantisation of the disparity,
 then pixel loss (random and at depth discontinuities) and range clipping. Every term is
 multiplied by `scale`; scale 0 leaves valid depths untouched apart from the clipping.
+
+The lateral sigma is Nguyen's figure in pixels of the Kinect's own 640x480 image (focal about
+585 px). A rendered image of lower resolution is that sensor's image downsampled, so the
+jitter in *its* pixels is lateral_px * fx / 585: the same angle, not the same pixel count.
+(Applied in low-resolution pixels as is, 0.8 px at 128x96 is a 10x larger angular error; on
+surfaces seen at a grazing angle, such as the shelf faces along an aisle, each jittered pixel
+then takes a neighbour's depth several centimetres off the surface.)
 """
 from __future__ import annotations
 
@@ -11,6 +18,8 @@ import numpy as np
 
 from testbed.sensors.camera_model import Intrinsics
 from testbed.sensors.settings import DepthNoiseConfig
+
+KINECT_FOCAL_PX = 585.0  # focal length of the 640x480 sensor the lateral sigma refers to
 
 # The 8 neighbour offsets (drow, dcol) of a pixel, for the edge test.
 _NEIGHBOURS = [(-1, -1), (-1, 0), (-1, 1), (0, -1), (0, 1), (1, -1), (1, 0), (1, 1)]
@@ -39,6 +48,7 @@ class DepthNoise:
         self.cfg, self.K, self.scale, self.rng = cfg, K, float(scale), rng
         self.min_range, self.max_range = float(min_range_m), float(max_range_m)
         self._rows, self._cols = np.indices((K.height, K.width))
+        self.lateral_sigma_px = cfg.lateral_px * K.fx / KINECT_FOCAL_PX  # in this camera's pixels
 
     def apply(self, depth_m: np.ndarray) -> np.ndarray:
         """Noisy copy of a metric depth image (float32 HxW, NaN = invalid)."""
@@ -51,9 +61,9 @@ class DepthNoise:
         h, w = z.shape
         clean = z
 
-        if s > 0 and cfg.lateral_px > 0:
+        if s > 0 and self.lateral_sigma_px > 0:
             # Sample each pixel's depth at a jittered position (nearest pixel: keeps edges sharp).
-            sig = cfg.lateral_px * s
+            sig = self.lateral_sigma_px * s
             r = np.clip(np.rint(self._rows + rng.normal(0, sig, z.shape)), 0, h - 1).astype(int)
             c = np.clip(np.rint(self._cols + rng.normal(0, sig, z.shape)), 0, w - 1).astype(int)
             z = z[r, c]

@@ -126,7 +126,7 @@ class WheelOdometry:
 
     def _covariance(self, rot1, trans, sd, d_wheel, dth, slip_mean, track_used) -> np.ndarray:
         """Alpha-model covariance mapped to (dx, dy, dtheta), plus the wheel-level terms
-        (radius mismatch, slip, tick quantisation) and the track mismatch. The systematic
+        (radius mismatch, slip) and the track mismatch. The systematic
         terms are treated as independent per tick: that is all an EKF over (x, y, theta) can
         hold, and it under-states their long-run effect."""
         c, sn = math.cos(rot1), math.sin(rot1)
@@ -136,7 +136,10 @@ class WheelOdometry:
 
         s = self.noise.scale
         rel_var = (self.noise.wheel_radius_std * s) ** 2 + 2 * slip_mean ** 2
-        var_w = d_wheel ** 2 * rel_var + (self.r * self.tick_rad) ** 2 / 12  # per wheel [m^2]
+        # No term for tick quantisation: fractional ticks carry over, so its error is bounded
+        # (under one tick) and does not accumulate; per tick it would add up to a random walk
+        # that makes a noiseless odometry look uncertain (and the filter follow ICP instead).
+        var_w = d_wheel ** 2 * rel_var  # per wheel [m^2]
         b = track_used
         ds = 0.5 * d_wheel.sum()
         Jw = np.array([[0.5, 0.5],

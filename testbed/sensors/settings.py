@@ -20,7 +20,8 @@ class DepthNoiseConfig(Section):
     axial_a: float = Field(0.0012, ge=0, description="sigma_z = a + b (z - c)^2 [m]")
     axial_b: float = Field(0.0019, ge=0)
     axial_c: float = Field(0.4, ge=0)
-    lateral_px: float = Field(0.8, ge=0, description="lateral sigma in pixels")
+    lateral_px: float = Field(0.8, ge=0, description="lateral sigma in pixels of a 640x480 "
+                              "Kinect (f = 585 px), scaled to the camera's focal length")
     disparity_quant: float = Field(0.125, ge=0, description="disparity step, 1/8 px; 0 disables")
     baseline_focal: float = Field(35.13, gt=0, description="baseline*focal [m px] for disparity")
     dropout: float = Field(0.01, ge=0, le=1, description="random fraction of pixels lost")
@@ -42,12 +43,20 @@ class SensorsConfig(Section):
 
 
 class NoiseConfig(Section):
-    """Odometry error model and a global multiplier (0 = noiseless, 1 = nominal)."""
+    """Odometry error model and a global multiplier (0 = noiseless, 1 = nominal).
+
+    Nominal values are those of a small indoor robot whose odometry has been calibrated once
+    (UMBmark-style): residual wheel-radius mismatch 0.1 % and track error 0.5 %, per-step
+    random error a few percent. The alphas apply per control tick (10 Hz), so they are much
+    smaller than Nav2's 0.2 defaults, which are per filter update and deliberately inflated.
+    On the warehouse route this gives about 2 % drift of distance driven (1.4-4 m ATE over
+    115 m); the earlier values (alpha 0.02/0.005/0.02/0.005, 0.5 % radius and 1 % track
+    mismatch) gave 6-12 %, which is an uncalibrated robot."""
     scale: float = Field(1.0, ge=0, description="multiplies every odometry and sensor noise term")
     alpha: tuple[float, float, float, float] = Field(
-        (0.02, 0.005, 0.02, 0.005),
-        description="probabilistic-robotics odometry alphas a1..a4")
-    wheel_radius_std: float = Field(0.005, ge=0, description="relative per-wheel radius mismatch")
-    track_std: float = Field(0.01, ge=0, description="relative track-width mismatch")
+        (0.01, 0.001, 0.01, 0.001),
+        description="probabilistic-robotics odometry alphas a1..a4, per control tick")
+    wheel_radius_std: float = Field(0.001, ge=0, description="relative per-wheel radius mismatch")
+    track_std: float = Field(0.005, ge=0, description="relative track-width mismatch")
     slip_accel: float = Field(0.02, ge=0, description="slip fraction per m/s^2 of acceleration")
     slip_turn: float = Field(0.02, ge=0, description="slip fraction per rad/s of turn rate")
