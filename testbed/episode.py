@@ -13,6 +13,7 @@ from testbed.agent import Agent, Knowledge, Teammate
 from testbed.config import Config
 from testbed.coordination.grid import OccupancyGrid
 from testbed.perception.detection import Detection
+from testbed.perception.detection_score import DetectionScore
 from testbed.perception.mapping import ColumnRays
 from testbed.profiling import Profiler
 from testbed.sensors.proximity import ProximityRing
@@ -171,6 +172,8 @@ class Episode:
         self.trace = Trace()
         self.prof = Profiler(cfg.run.profile)
         self.edge_net = None
+        self.det_score = DetectionScore(self.world.target_ids, self.world.target_labels,   # scoring only
+                                        min_range_m=cfg.sensors.camera.min_range_m + cfg.world.targets.size / 2)
 
     # ------------------------------------------------------------------ setup
 
@@ -320,6 +323,8 @@ class Episode:
                 frame = self.camera.render(eye, R, t)
             seen = sense.camera(frame, eye, a)
             self._score_discovery(seen.detections, step, discovered_step)
+            self.det_score.add(frame.seg, eye, self.world.target_positions(), self.carry.on_floor(),
+                               seen.detections, a.pose, rb.true_pose())
             with self.prof.stage("mapping"):
                 a.on_frame(seen.depth, seen.detections, t, targets=seen.targets, teammates=seen.teammates)
             batch.append((i, frame, seen))
@@ -503,5 +508,6 @@ class Episode:
             "explored_fraction": float(np.mean([a.know.grid.explored_fraction() for a in self.agents])),
             **self._ate_metrics(),
             **self._scene_metrics(),
+            **self.det_score.metrics(),
             "wall_s": wall,
         }
