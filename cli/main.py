@@ -180,7 +180,20 @@ def reproduce(out, workers, seeds):
     click.echo(f"  report   {page}\n\n{table}")
 
 
-@cli.command()
+class BenchGroup(click.Group):
+    """`testbed bench [WORLD] [options]` times an episode, options before or after WORLD as
+    before; `testbed bench perception ...` times the perception stages. A subcommand name in
+    first place is handed, with everything after it, to the subcommand (the group's WORLD
+    argument and options would swallow it)."""
+    allow_interspersed_args = True
+
+    def parse_args(self, ctx, args):
+        if args and args[0] in self.commands:
+            args = ["warehouse", "--", *args]
+        return super().parse_args(ctx, args)
+
+
+@cli.group(cls=BenchGroup, invoke_without_command=True, subcommand_metavar="[perception ...]")
 @click.argument("world", default="warehouse")
 @click.option("--robots", type=int, default=6)
 @click.option("--mode", type=click.Choice(MODES), default="semantic")
@@ -189,12 +202,39 @@ def reproduce(out, workers, seeds):
 @click.option("--seed", type=int, default=0)
 @click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE")
 @click.option("--json", "as_json", is_flag=True, help="print the figures as JSON")
-def bench(world, robots, mode, perception, steps, seed, overrides, as_json):
-    """Time a fixed scenario stage by stage (real-time factor, memory, pipeline / render)."""
+@click.pass_context
+def bench(ctx, world, robots, mode, perception, steps, seed, overrides, as_json):
+    """Time a fixed scenario stage by stage (real-time factor, memory, pipeline / render).
+
+    `testbed bench perception` instead times render, edges, anchors and detection per image."""
+    if ctx.invoked_subcommand is not None:
+        return
     from testbed.bench import format_bench, run_bench
 
     r = run_bench(world, robots, mode, perception, steps, seed, overrides)
     click.echo(json.dumps(r, indent=2) if as_json else format_bench(r))
+
+
+@bench.command("perception")
+@click.argument("world", default="warehouse")
+@click.option("--robots", type=click.IntRange(1, 12), default=6, show_default=True, help="images per batch")
+@click.option("--poses", type=click.IntRange(1), default=4, show_default=True, help="sets of random robot poses")
+@click.option("--repeats", type=click.IntRange(1), default=5, show_default=True, help="timings per image and stage")
+@click.option("--edge-size", type=click.IntRange(16), default=256, show_default=True,
+              help="square input of the timed edge inference (besides the camera's resolution)")
+@click.option("--seed", type=int, default=0)
+@click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE", help="e.g. run.threads=2")
+@click.option("--out", type=click.Path(dir_okay=False), default=None, help="also write the figures as JSON")
+@click.option("--json", "as_json", is_flag=True, help="print the figures as JSON")
+def bench_perception(world, robots, poses, repeats, edge_size, seed, overrides, out, as_json):
+    """Per-image cost of render, edges, anchors and detection, single and batched across robots."""
+    from testbed.bench import format_perception_bench, run_perception_bench
+
+    r = run_perception_bench(world, robots, poses, repeats, seed, edge_size, overrides)
+    if out:
+        Path(out).parent.mkdir(parents=True, exist_ok=True)
+        Path(out).write_text(json.dumps(r, indent=2) + "\n")
+    click.echo(json.dumps(r, indent=2) if as_json else format_perception_bench(r))
 
 
 def _register_commands_from_modules() -> None:

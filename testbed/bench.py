@@ -3,11 +3,16 @@ of one call and its share of the loop, the real-time factor, peak memory, and th
 pipeline's time per robot camera frame as a multiple of rendering that frame."""
 from __future__ import annotations
 
+import math
 import resource
 import sys
 import time
 
+import numpy as np
+
 from testbed import config
+
+EDGE_BENCH_SIZE = 256   # the issue's edge-inference check is per 256 x 256 image
 
 
 def run_bench(world: str = "warehouse", robots: int = 6, mode: str = "semantic", perception: str = "realistic",
@@ -58,4 +63,139 @@ def format_bench(r: dict) -> str:
               f"pipeline per frame    {r['pipeline_ms_per_frame']:.1f} ms = {r['pipeline_to_render']:.2f} x render "
               f"({r['render_ms_per_frame']:.1f} ms), over {r['robot_camera_frames']} robot camera frames",
               f"peak memory           {r['peak_memory_mib']:.0f} MiB"]
+    return "\n".join(lines)
+
+
+# ---------------------------------------------------------------- testbed bench perception
+
+def _free_pose(rng, layout, taken: list, targets) -> tuple[float, float, float]:
+    """A point 0.5 m clear of every footprint and 0.7 m of the robots already placed, facing
+    a random target (give or take 30 degrees), so that most views hold something to detect."""
+    from testbed.sim.layout import rect_distance
+
+    w, h = layout.size
+    for _ in range(1000):
+        x, y = rng.uniform(0.5, w - 0.5), rng.uniform(0.5, h - 0.5)
+        if (all(rect_distance(x, y, r) >= 0.5 for r in layout.footprints)
+                and all(math.hypot(x - a, y - b) >= 0.7 for a, b, _ in taken + list(targets))):
+            tx, ty, _ = targets[rng.integers(len(targets))] if len(targets) else (x + 1.0, y, None)
+            return x, y, math.atan2(ty - y, tx - x) + rng.uniform(-0.5, 0.5)
+    raise RuntimeError("no free pose found for the perception benchmark")
+
+
+def _place(robot, pose) -> None:
+    import pybullet as p
+
+    pos, _ = p.getBasePositionAndOrientation(robot.body, physicsClientId=robot.client)
+    p.resetBasePositionAndOrientation(robot.body, [pose[0], pose[1], pos[2]],
+                                      p.getQuaternionFromEuler([0, 0, pose[2]]), physicsClientId=robot.client)
+
+
+def _stats(ms: list[float]) -> dict:
+    return {"median_ms": float(np.median(ms)), "min_ms": float(np.min(ms)), "max_ms": float(np.max(ms)),
+            "samples": len(ms)}
+
+
+def run_perception_bench(world: str = "warehouse", robots: int = 6, poses: int = 4, repeats: int = 5,
+                         seed: int = 0, edge_size: int = EDGE_BENCH_SIZE, overrides=()) -> dict:
+    """Per-image cost of render, edges (at edge_size x edge_size and at the camera's resolution),
+    anchors and detection, on real renders of `world` with its `robots` robots placed at
+    `poses` sets of random free poses. Each stage is timed one image per call ("single") and
+    once for all robots' images of a pose set ("batched", per image): edges run as one torch
+    batch, the other stages have no batched form, so theirs is the loop over the robots.
+    Every figure is over repeats x poses (x robots, single) timings, after one warm-up call.
+    Torch uses run.threads threads, as in an episode."""
+    import cv2
+
+    from testbed.sim.quiet import quiet_stdout
+
+    with quiet_stdout():
+        from testbed.episode import Episode
+        from testbed.perception.pidinet import EdgeDetector
+    cfg = config.load(world, overrides=["perception.mode=realistic", *overrides], mode="semantic",
+                      robots=robots, seed=seed)
+    with quiet_stdout():
+        ep = Episode(cfg)
+    try:
+        K, size = ep.camera.K, cfg.world.targets.size
+        edges = EdgeDetector(cfg.perception.edge_model, threads=cfg.run.threads)
+        rng = np.random.default_rng(seed)
+        sets = []   # per pose set: the robot poses and, per robot, what its camera frame gives
+        for _ in range(poses):
+            placed = []
+            for rb in ep.robots:
+                placed.append(_free_pose(rng, ep.layout, placed, ep.layout.targets))
+                _place(rb, placed[-1])
+            views = []
+            for rb, sense, pose in zip(ep.robots, ep.sensing, placed):
+                eye, R = rb.camera_eye()
+                f = ep.camera.render(eye, R, 0.0)
+                depth = sense.depth_noise.apply(np.where(f.seg == rb.body, np.nan, f.depth))
+                rgb = sense.rgb_noise.apply(f.rgb)
+                views.append({"robot": rb, "eye": eye, "R": R, "pose": pose, "rgb": rgb, "depth": depth,
+                              "rgb_edge": cv2.resize(rgb, (edge_size, edge_size), interpolation=cv2.INTER_LINEAR)})
+            sets.append((placed, views))
+
+        def render(v):
+            ep.camera.render(v["eye"], v["R"], 0.0)
+
+        def anchors(v):
+            ep.anchors.extract(v["depth"], K, v["pose"], v["robot"].cam_x, v["robot"].cam_z, stride=2)
+
+        def detect(v):
+            ep.detector.detect(v["rgb"], v["depth"], K, v["pose"], v["robot"].cam_x, v["robot"].cam_z,
+                               target_size=size)
+
+        def loop(fn):
+            return lambda vs: [fn(v) for v in vs]
+
+        stages = {   # name: (one image, all robots' images)
+            "render": (render, loop(render)),
+            f"edges {edge_size}x{edge_size}": (lambda v: edges.predict(v["rgb_edge"][None]),
+                                               lambda vs: edges.predict(np.stack([v["rgb_edge"] for v in vs]))),
+            f"edges {K.width}x{K.height}": (lambda v: edges.predict(v["rgb"][None]),
+                                            lambda vs: edges.predict(np.stack([v["rgb"] for v in vs]))),
+            "anchors": (anchors, loop(anchors)),
+            "detection": (detect, loop(detect)),
+        }
+        times = {name: {"single": [], "batched": []} for name in stages}
+        for name, (one, _all) in stages.items():   # warm-up (torch's first call is slow)
+            one(sets[0][1][0])
+        for _ in range(repeats):
+            for placed, views in sets:
+                for rb, pose in zip(ep.robots, placed):
+                    _place(rb, pose)
+                for name, (one, batch) in stages.items():
+                    for v in views:
+                        t0 = time.perf_counter()
+                        one(v)
+                        times[name]["single"].append(1e3 * (time.perf_counter() - t0))
+                    t0 = time.perf_counter()
+                    batch(views)
+                    times[name]["batched"].append(1e3 * (time.perf_counter() - t0) / len(views))
+    finally:
+        ep.world.close()
+    return {
+        "scenario": {"world": world, "robots": robots, "poses": poses, "repeats": repeats, "seed": seed,
+                     "camera": f"{K.width}x{K.height}", "edge_input": f"{edge_size}x{edge_size}",
+                     "edge_model": cfg.perception.edge_model, "torch_threads": cfg.run.threads},
+        "stages": {name: {k: _stats(v) for k, v in t.items()} for name, t in times.items()},
+    }
+
+
+def format_perception_bench(r: dict) -> str:
+    s = r["scenario"]
+    n = s["robots"]
+
+    def cell(st):
+        return f"{st['median_ms']:>10.2f}  ({st['min_ms']:.1f}-{st['max_ms']:.1f})".ljust(26)
+
+    lines = [f"perception cost per image: {s['world']}, {n} robots x {s['poses']} pose sets, {s['repeats']} repeats, "
+             f"camera {s['camera']}, PiDiNet {s['edge_model']} (converted), torch threads {s['torch_threads']}",
+             f"{'stage':<18}{'single: median ms (min-max)':<28}batched x{n}: median ms per image (min-max)"]
+    for name, st in r["stages"].items():
+        lines.append(f"{name:<18}{cell(st['single'])}  {cell(st['batched'])}".rstrip())
+    edge = r["stages"][f"edges {s['edge_input']}"]["batched"]["median_ms"]
+    lines.append(f"edges at {s['edge_input']}, batched x{n}: {edge:.1f} ms per image (target 20 ms) "
+                 f"beside render {r['stages']['render']['single']['median_ms']:.1f} ms")
     return "\n".join(lines)

@@ -8,9 +8,8 @@ strict=True.
 """
 from __future__ import annotations
 
-import contextlib
 import copy
-from collections.abc import Iterator, Mapping
+from collections.abc import Mapping
 from importlib.resources import as_file, files
 from os import PathLike
 
@@ -283,21 +282,18 @@ def _shipped_state_dict(variant: str) -> dict[str, torch.Tensor]:
         return read_state_dict(path)
 
 
-@contextlib.contextmanager
-def _torch_threads(n: int) -> Iterator[None]:
-    """Temporarily set torch's (process-wide) intra-op thread count."""
-    old = torch.get_num_threads()
-    torch.set_num_threads(n)
-    try:
-        yield
-    finally:
-        torch.set_num_threads(old)
+def _use_torch_threads(n: int) -> None:
+    """Set torch's (process-wide) intra-op thread count, and leave it: changing it rebuilds the
+    thread pool, which cost 35 ms a call on 2 cores, 4x the inference of one 128 x 96 image."""
+    if torch.get_num_threads() != n:
+        torch.set_num_threads(n)
 
 
 class EdgeDetector:
     """Batched CPU edge detection with a converted (plain-conv) PiDiNet.
 
     weights: None (the shipped testbed/data weights for `variant`), a path, or a state_dict.
+    threads: torch's process-wide thread count, set on each predict (and kept) if it differs.
     """
 
     def __init__(self, variant: str = "tiny", weights: StateSource | None = None,
@@ -320,6 +316,6 @@ class EdgeDetector:
             raise ValueError(f"expected uint8 (N,H,W,3), got {rgb.dtype} {rgb.shape}")
         # NHWC memory viewed as NCHW is already channels_last.
         x = torch.from_numpy(rgb).permute(0, 3, 1, 2).float() * self._scale - self._offset
-        with _torch_threads(self.threads):
-            fused = self.model(x)[-1]
+        _use_torch_threads(self.threads)
+        fused = self.model(x)[-1]
         return fused[:, 0].contiguous().numpy()
