@@ -1,6 +1,9 @@
-"""`testbed edges`: train the PiDiNet Tiny edge model on simulated images and score it.
+"""`testbed edges`: train the PiDiNet Tiny edge model on simulated images, score it, and
+write edge maps of image files as the official implementation does.
 Heavy modules (torch, pybullet) are imported inside the commands."""
 from __future__ import annotations
+
+from pathlib import Path
 
 import click
 
@@ -53,6 +56,56 @@ def eval_cmd(images, seed, weights, official):
         edge_train.evaluate(weights, images, seed, official=official, log=click.echo)
     except MissingWeightsError as e:
         raise click.ClickException(str(e)) from None
+
+
+VARIANTS = ("tiny", "tiny-l", "small", "small-l", "full", "full-l")   # = pidinet.VARIANTS
+
+
+def variant_of_checkpoint(path: str) -> str | None:
+    """The variant an official checkpoint's file name gives: table5_pidinet-tiny-l.pth is
+    tiny-l, table5_pidinet.pth the full model; None for other names."""
+    stem = Path(path).name.removesuffix(".pth")
+    if not stem.startswith("table5_pidinet"):
+        return None
+    v = stem.removeprefix("table5_pidinet").lstrip("-") or "full"
+    v = "full-l" if v == "l" else v
+    return v if v in VARIANTS else None
+
+
+@edges.command()
+@click.argument("images", nargs=-1, required=True, type=click.Path(exists=True, dir_okay=False))
+@click.option("--checkpoint", type=click.Path(exists=True, dir_okay=False), default=None,
+              help="official checkpoint (e.g. ../shared/pidinet/table5_pidinet-tiny.pth) or our "
+                   "weights [default: the shipped weights]")
+@click.option("--variant", type=click.Choice(VARIANTS), default=None,
+              help="model width [default: from an official checkpoint's file name, else tiny]")
+@click.option("--out", type=click.Path(file_okay=False), required=True, help="folder for the edge maps")
+def predict(images, checkpoint, variant, out):
+    """Edge maps of IMAGE files as the official implementation writes them: one 8-bit PNG per
+    image, same name with .png, 255 x edge probability of the fused output."""
+    import numpy as np
+    from PIL import Image
+
+    from testbed.perception.pidinet import MissingWeightsError, load_pidinet, official_edge_map
+
+    names = [Path(p).stem + ".png" for p in images]
+    if len(set(names)) < len(names):
+        raise click.UsageError("two images share a file name: their edge maps would overwrite each other")
+    variant = variant or (variant_of_checkpoint(checkpoint) if checkpoint else None) or "tiny"
+    try:
+        model = load_pidinet(variant, checkpoint)
+    except MissingWeightsError as e:
+        raise click.ClickException(str(e)) from None
+    except RuntimeError as e:   # load_state_dict(strict=True): keys or shapes of another variant
+        detail = str(e).splitlines()[1].strip()[:120] if "\n" in str(e) else str(e)[:120]
+        raise click.ClickException(f"{checkpoint} does not load into PiDiNet {variant} (wrong --variant?): "
+                                   f"{detail}") from None
+    Path(out).mkdir(parents=True, exist_ok=True)
+    for path, name in zip(images, names):
+        with Image.open(path) as im:   # as the official loader: PIL, converted to RGB
+            rgb = np.asarray(im.convert("RGB"))
+        Image.fromarray(official_edge_map(model, rgb)).save(Path(out) / name)
+        click.echo(Path(out) / name)
 
 
 if __name__ == "__main__":   # python -m testbed.cli.edges_cmd, before the group is registered

@@ -240,6 +240,27 @@ def load_official(path: str | PathLike, variant: str) -> PiDiNet:
     return model
 
 
+def load_pidinet(variant: str, weights: StateSource | None = None) -> PiDiNet:
+    """The unconverted model in eval mode: `weights` (an official checkpoint, our weights file or
+    a state_dict) or, with None, the shipped weights of `variant`; loaded strictly."""
+    model = build_pidinet(variant)
+    model.load_state_dict(_shipped_state_dict(variant) if weights is None else read_state_dict(weights),
+                          strict=True)
+    return model.eval()
+
+
+@torch.inference_mode()
+def official_edge_map(model: PiDiNet, rgb: np.ndarray) -> np.ndarray:
+    """The edge map the official implementation saves for one uint8 RGB image (H,W,3): the
+    image scaled to [0, 1] and normalised with the ImageNet mean and std, the fused (last)
+    output (already a sigmoid), times 255 and truncated to uint8 (H,W)."""
+    x = torch.from_numpy(np.array(rgb, dtype=np.uint8)).permute(2, 0, 1).float().div(255.0)
+    mean = torch.tensor(IMAGENET_MEAN).view(3, 1, 1)
+    std = torch.tensor(IMAGENET_STD).view(3, 1, 1)
+    prob = model(((x - mean) / std)[None])[-1][0, 0].numpy()
+    return (prob * 255).astype(np.uint8)
+
+
 def pidinet_loss(outputs: list[torch.Tensor], target: torch.Tensor, lam: float = 1.1,
                  ignore: torch.Tensor | None = None) -> torch.Tensor:
     """Class-weighted BCE summed over all outputs and pixels.
