@@ -150,6 +150,9 @@ class RunConfig(Section):
     max_steps: int = Field(1500, ge=1)
     threads: int = Field(1, ge=1, description="threads for torch and KISS-ICP in one episode")
     profile: bool = False
+    snapshot_every: int = Field(100, ge=0, description="scene_<step>.png every this many steps and at the end "
+                                "(semantic mode; 0: none)")
+    snapshot_robot: int = Field(0, ge=0, description="whose shared scene the snapshots show")
 
 
 class Config(Section):
@@ -171,6 +174,8 @@ class Config(Section):
     def _starts(self):
         if self.world.starts and len(self.world.starts) < self.run.robots:
             raise ValueError(f"{self.run.robots} robots but only {len(self.world.starts)} start poses")
+        if self.run.snapshot_every and self.run.snapshot_robot >= self.run.robots:
+            raise ValueError(f"run.snapshot_robot={self.run.snapshot_robot} but only {self.run.robots} robots")
         return self
 
 

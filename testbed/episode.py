@@ -18,7 +18,9 @@ from testbed.perception.mapping import ColumnRays
 from testbed.profiling import Profiler
 from testbed.sensors.proximity import ProximityRing
 from testbed.robot.diffdrive import DiffDriveRobot
+from testbed.scene.entity_log import EntityLog
 from testbed.scene.objects import ObjectTable
+from testbed.scene.snapshots import SnapshotTaker
 from testbed.sensors.camera import RgbdCamera
 from testbed.sim import layout as layout_mod
 from testbed.sim.world import SimWorld
@@ -174,6 +176,8 @@ class Episode:
         self.edge_net = None
         self.det_score = DetectionScore(self.world.target_ids, self.world.target_labels,   # scoring only
                                         min_range_m=cfg.sensors.camera.min_range_m + cfg.world.targets.size / 2)
+        self.entity_log = EntityLog(self.world.target_labels, cfg.scene.object_gate_m)   # scoring only
+        self.snapshots = SnapshotTaker(cfg.run.snapshot_every, cfg.run.snapshot_robot)
 
     # ------------------------------------------------------------------ setup
 
@@ -301,17 +305,26 @@ class Episode:
                                discovered=sum(s >= 0 for s in discovered_step),
                                delivered=self.carry.delivered_count)
                 a.events = []
+            self._log_scene(step)
             if self.progress:
                 self.progress(step, self.carry.delivered_count, n_targets)
             if self.carry.delivered_count == n_targets:
                 break
+        self.snapshots.maybe(step, self.agents, self.robots, last=True)
         wall = time.perf_counter() - wall0
         metrics = self._metrics(step, t, distance, discovered_step, delivered_step, wall)
         if self.prof.enabled:
             metrics["profile"] = self.prof.summary()
         self.world.close()
         return EpisodeResult(metrics, self.trace, self.layout,
-                             [np.array(pth) for pth in true_paths], [np.array(pth) for pth in est_paths])
+                             [np.array(pth) for pth in true_paths], [np.array(pth) for pth in est_paths],
+                             extras={"entities": self.entity_log, "snapshots": self.snapshots.items})
+
+    def _log_scene(self, step: int) -> None:
+        """Scoring: every robot's object table (entities.parquet); scene snapshots when due."""
+        with self.prof.stage("scene_log"):
+            self.entity_log.record(step, self.agents, self.world.target_positions(), self.carry.on_floor())
+            self.snapshots.maybe(step, self.agents, self.robots)
 
     def _camera_round(self, t: float, step: int, discovered_step: list[int]) -> None:
         batch = []
@@ -456,7 +469,7 @@ class Episode:
         return best
 
     def _scene_metrics(self) -> dict:
-        from testbed.scene import quality
+        from testbed.scene import quality, trace_checks
 
         truth = self.layout.targets
         wall = self.cfg.world.wall_height
@@ -465,6 +478,7 @@ class Episode:
             "object_error_m": _median([quality.object_error_m(e, truth) for e in ents]),
             "duplicate_entities": int(max(quality.duplicate_entities(e, truth) for e in ents)),
             "duplicate_pursuits": int(quality.duplicate_pursuits(self.trace.columns)),
+            **trace_checks.trace_metrics(self.entity_log.columns),
         }
         scenes = [a.know.scene for a in self.agents if a.know.scene is not None]
         if scenes:

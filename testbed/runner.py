@@ -1,4 +1,5 @@
-"""Run one episode into a folder: config.yaml first, then trace, plot, and metrics.json last,
+"""Run one episode into a folder: config.yaml first, then trace, entity log, plots (the
+trajectories and the scene snapshots, scene_<step>.png), and metrics.json last,
 each written to a temporary name and renamed, so an interrupted run never leaves a
 half-written metrics file (a folder without metrics.json is an unfinished run)."""
 from __future__ import annotations
@@ -31,9 +32,12 @@ def run_to_dir(cfg: Config, out: Path, progress=None, plot: bool = True) -> dict
     write_atomic(out / "config.yaml", config_mod.dump(cfg))
     result = Episode(cfg, progress=progress).run()
     result.trace.write(out / "trace.parquet")
+    result.extras["entities"].write(out / "entities.parquet")
     if plot:
         from testbed.report.plots import trajectory_plot
+        from testbed.report.scene_plot import draw_snapshots
 
         trajectory_plot(result, out / "trajectories.png")
+        draw_snapshots(result.extras["snapshots"], result.layout, out)
     write_atomic(out / "metrics.json", json.dumps(result.metrics, indent=2, sort_keys=False) + "\n")
     return result.metrics

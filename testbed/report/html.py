@@ -23,6 +23,7 @@ from testbed.report import figures as F
 FILL = {"world": "world.name", "mode": "run.mode", "robots": "run.robots", "seed": "run.seed",
         "noise.scale": "noise.scale", "channel.loss": "channel.loss", "channel.bmax_bits": "channel.bmax_bits"}
 MAX_SNAPSHOTS = 48
+SNAPSHOTS_PER_RUN = 3
 
 
 # ---------------------------------------------------------------- inputs
@@ -119,10 +120,25 @@ def paper_section(rows: list[dict]) -> str:
     return _table([h for _, h in F.PAPER_COLUMNS], body)
 
 
+def _snapshot_step(p: Path) -> tuple[int, str]:
+    step = p.stem.removeprefix("scene_")
+    return (int(step), p.name) if step.isdigit() else (-1, p.name)
+
+
+def _spaced(paths: list[Path], n: int) -> list[Path]:
+    """At most n of the paths, evenly spaced, the first and the last included."""
+    if len(paths) <= n:
+        return paths
+    return [paths[round(i * (len(paths) - 1) / (n - 1))] for i in range(n)]
+
+
 def _snapshots(rows: list[dict]) -> list[tuple[str, bytes]]:
+    """Scene snapshots (scene_<step>.png, written by the run): a few per run, at most
+    MAX_SNAPSHOTS in all."""
     shots = []
     for r in rows:
-        for p in sorted(Path(r["run_dir"]).glob("scene_*.png")):
+        found = sorted(Path(r["run_dir"]).glob("scene_*.png"), key=_snapshot_step)
+        for p in _spaced(found, SNAPSHOTS_PER_RUN):
             shots.append((f"{Path(r['run_dir']).name} / {p.name}", p.read_bytes()))
     return shots[:MAX_SNAPSHOTS]
 

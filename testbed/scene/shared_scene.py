@@ -409,3 +409,7 @@ class SharedScene:
 
     def edge_cells(self) -> np.ndarray:
         return self._edges.cells()
+
+    def edge_mask(self) -> tuple[np.ndarray, np.ndarray, float]:
+        """The edge layer as a copy of its grid [i along x, j along y], its origin and cell."""
+        return self._edges.mask.copy(), self._edges.origin.copy(), self._edges.cell
