@@ -51,6 +51,17 @@ class Knowledge:
     scene: object = None    # SharedScene (semantic mode): fused anchors and edges, frame alignment
 
 
+def turn_limit(cfg: Config) -> float:
+    """Fastest commanded turn. A robot that localizes from its camera turns no more than
+    estimation.max_turn_per_frame_rad between two frames: KISS-ICP on an 80 degree view loses
+    the overlap with its local map beyond that, and the filter is left with the odometry's
+    turn slip (measured: 2 rad/s turns at 2 Hz gave 10-15 degrees of heading error in 50 s)."""
+    w = cfg.robot.max_omega
+    if cfg.perception.mode == "realistic" and cfg.estimation.icp_enabled:
+        w = min(w, cfg.estimation.max_turn_per_frame_rad * cfg.sensors.camera.rate_hz)
+    return w
+
+
 class Agent:
     def __init__(self, rid: int, cfg: Config, knowledge: Knowledge, rays: ColumnRays, depot):
         self.id = rid
@@ -81,6 +92,7 @@ class Agent:
         self.status_news: list[int] = []  # entities whose status this robot changed
         self.cov = np.zeros((3, 3))
         self.last_t = 0.0
+        self.max_omega = turn_limit(cfg)
 
     def pose_cov(self) -> np.ndarray:
         return self.cov
@@ -325,7 +337,7 @@ class Agent:
         if self.path is None:
             return 0.0, 0.0
         v, w, reached = pure_pursuit(self.pose, self.path, self.co.lookahead_m, self.cfg.robot.max_speed,
-                                     self.cfg.robot.max_omega, goal_tol=0.35)
+                                     self.max_omega, goal_tol=0.35)
         if self.state == "carry" and self._in_depot(margin=-0.3):
             self.want_deliver = True
             return 0.0, 0.0
@@ -343,7 +355,7 @@ class Agent:
     def _approach(self, x: float, y: float) -> tuple[float, float]:
         """Last metre to a target: head straight for it, slowly."""
         alpha = wrap(math.atan2(y - self.pose[1], x - self.pose[0]) - self.pose[2])
-        w = float(np.clip(2.0 * alpha, -self.cfg.robot.max_omega, self.cfg.robot.max_omega))
+        w = float(np.clip(2.0 * alpha, -self.max_omega, self.max_omega))
         v = 0.0 if abs(alpha) > 0.6 else 0.35 * math.cos(alpha)
         if self.front_clear < self.cfg.robot.radius + 0.1:
             v = 0.0

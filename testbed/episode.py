@@ -192,7 +192,7 @@ class Episode:
         agents = []
         for i, robot in enumerate(self.robots):
             rays = ColumnRays(self.camera.K, robot.cam_x, robot.cam_z, cfg.sensors.camera.max_range_m,
-                              self_radius=cfg.robot.radius)
+                              self_radius=cfg.robot.radius, free_range=cfg.perception.detect_range_m)
             agents.append(Agent(i, cfg, shared or self._new_knowledge(i), rays, self.layout.depot))
         return agents
 
@@ -236,7 +236,8 @@ class Episode:
             if raw:
                 talker = RawTalker(a, self.radio, cfg, self.camera.K)
                 raw_rays = ColumnRays(talker.K, rb.cam_x, rb.cam_z, cfg.sensors.camera.max_range_m,
-                                      col_stride=1, self_radius=cfg.robot.radius)
+                                      col_stride=1, self_radius=cfg.robot.radius,
+                                      free_range=cfg.perception.detect_range_m)
                 self.fusions.append(Fusion(a, talker, self.detector, raw_rays))
             else:
                 talker = SemanticTalker(a, self.radio, cfg)

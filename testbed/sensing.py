@@ -11,6 +11,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from testbed.perception.detection import Detection, ideal_detections
+from testbed.perception.team_mask import team_mask
 from testbed.sensors.camera_model import T_robot_camera, depth_to_points_robot
 
 ICP_STRIDE = 2   # every second pixel: ~2,500 points a 128x96 frame, plenty for registration
@@ -97,15 +98,17 @@ class RealisticSensing:
         with prof.stage("noise"):
             depth = self.depth_noise.apply(clean)
             rgb = self.rgb_noise.apply(frame.rgb)
+        team = team_mask(rgb)   # teammates move: never register the scan against them
         with prof.stage("icp"):
-            self.loc.camera_frame(depth_to_points_robot(depth, self.K, self.T_robot_cam, stride=ICP_STRIDE))
+            static = np.where(team, np.nan, depth)
+            self.loc.camera_frame(depth_to_points_robot(static, self.K, self.T_robot_cam, stride=ICP_STRIDE))
         pose = tuple(self.loc.pose_ekf)
         agent.pose, agent.cov = pose, self.loc.cov
         with prof.stage("detection"):
             dets, targets = self.detector.detect(rgb, depth, self.K, pose, self.robot.cam_x, self.robot.cam_z,
                                                  target_size=self.cfg.world.targets.size)
         dets = [d for d in dets if not agent_in_depot(agent, d.xyz)]
-        return Seen(rgb, depth, dets, targets, self._teammate_pixels(depth, pose, agent))
+        return Seen(rgb, depth, dets, targets, team | self._teammate_pixels(depth, pose, agent))
 
     def _teammate_pixels(self, depth, pose, agent) -> np.ndarray:
         """Pixels whose point lies near a teammate's last known position."""

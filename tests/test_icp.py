@@ -236,3 +236,31 @@ def test_localizer_without_icp_is_dead_reckoning():
     assert loc.camera_frame(cloud((1.0, 2.0, 0.3))) is None
     assert np.allclose(loc.pose_ekf, loc.pose_odom)
     assert loc.cov[0, 0] > 1e-4
+
+
+def test_manhattan_angle_of_rotated_room():
+    """Walls along axes rotated by -0.2 rad: the dominant direction is -0.2 modulo 90 degrees;
+    a blob of random points has none."""
+    from testbed.estimation.icp import manhattan_angle, surface_normals
+
+    rng = np.random.default_rng(0)
+    t = rng.uniform(-3, 3, 2000)
+    walls = np.concatenate([np.c_[t[:1000], np.full(1000, 2.0)], np.c_[np.full(1000, -1.5), t[1000:]]])
+    c, s = np.cos(-0.2), np.sin(-0.2)
+    pts = walls @ np.array([[c, s], [-s, c]]) + rng.normal(0, 0.005, walls.shape)
+    phi, strength = manhattan_angle(*surface_normals(pts, 0.05, 8))
+    assert phi == pytest.approx(-0.2, abs=0.01) and strength > 0.9
+    blob = rng.uniform(-3, 3, (2000, 2))
+    assert manhattan_angle(*surface_normals(blob, 0.05, 8))[1] < 0.5
+
+
+def test_heading_measurement_removes_a_heading_error():
+    """The filter believes heading 0.05 in an axis-aligned room it sees from heading 0: the
+    Manhattan heading pulls it back to 0 (and is gated off when turned off)."""
+    for on in (True, False):
+        cfg = EstimationConfig(manhattan_heading=on)
+        loc = Localizer(cfg, pose0=(2.0, 3.0, 0.05), cov0=np.diag([1e-4, 1e-4, 0.003]))
+        for _ in range(3):
+            loc.odom_tick(np.zeros(3), np.diag([1e-6, 1e-6, 1e-6]))
+            loc.camera_frame(cloud((2.0, 3.0, 0.0)))
+        assert (abs(loc.pose_ekf[2]) < 0.01) == on

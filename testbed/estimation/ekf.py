@@ -21,11 +21,18 @@ def _wrap_residual(a, b):
     return y
 
 
+def _wrap_heading(a, b):
+    return wrap_angle(a - b)
+
+
 def relative_pose(base, pose) -> np.ndarray:
     """pose expressed in the frame of base, both (x, y, theta)."""
     c, s = math.cos(base[2]), math.sin(base[2])
     dx, dy = pose[0] - base[0], pose[1] - base[1]
     return np.array([c * dx + s * dy, -s * dx + c * dy, float(wrap_angle(pose[2] - base[2]))])
+
+
+HEADING_GATE_CHI2 = 10.83   # chi2, 1 dof, 99.9 %
 
 
 class _CloneEKF(ExtendedKalmanFilter):
@@ -114,6 +121,12 @@ class PoseEKF:
         H[:, :3] = np.eye(3)
         return self._update(z, R, lambda x: H, lambda x: x[:3].copy())
 
+    def update_heading(self, yaw: float, var: float) -> bool:
+        """Absolute heading measurement; False when the gate (chi2, 1 dof) rejects it."""
+        H = np.zeros((1, self.n))
+        H[0, 2] = 1.0
+        return self._update([yaw], [[var]], lambda x: H, lambda x: x[2:3].copy(), gate=HEADING_GATE_CHI2)
+
     def update_relative(self, z, R) -> bool:
         """Measured pose of the current state in the frame of the clone (e.g. the ICP
         increment since the last frame); False when the gate rejects it."""
@@ -134,16 +147,17 @@ class PoseEKF:
         H[2, 2], H[2, -1] = 1.0, -1.0
         return H
 
-    def _update(self, z, R, HJacobian, Hx) -> bool:
-        z = np.asarray(z, float).reshape(3, 1)
+    def _update(self, z, R, HJacobian, Hx, gate: float | None = None) -> bool:
+        z = np.asarray(z, float).reshape(-1, 1)
         R = np.asarray(R, float)
+        residual = _wrap_residual if len(z) == 3 else _wrap_heading
         H = HJacobian(self.kf.x)
-        y = _wrap_residual(z.copy(), Hx(self.kf.x))
+        y = residual(z.copy(), Hx(self.kf.x))
         S = H @ self.kf.P @ H.T + R
         self.last_d2 = float((y.T @ np.linalg.solve(S, y))[0, 0])
-        if not np.isfinite(self.last_d2) or self.last_d2 > self.gate_chi2:
+        if not np.isfinite(self.last_d2) or self.last_d2 > (self.gate_chi2 if gate is None else gate):
             return False
-        self.kf.update(z, HJacobian, Hx, R=R, residual=_wrap_residual)
+        self.kf.update(z, HJacobian, Hx, R=R, residual=residual)
         self.kf.x[2, 0] = float(wrap_angle(self.kf.x[2, 0]))
         self.kf.x[-1, 0] = float(wrap_angle(self.kf.x[-1, 0]))
         return True

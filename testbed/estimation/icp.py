@@ -55,10 +55,9 @@ def _rot2(theta: float) -> np.ndarray:
     return np.array([[c, -s], [s, c]])
 
 
-def normal_scatter(points_xy: np.ndarray, voxel: float, k: int) -> np.ndarray | None:
-    """2x2 scatter of the horizontal surface normals, weighted by how line-like each
-    neighbourhood is. Its eigenvalues are the point-to-plane information on x and y: a small
-    one means translation along that direction is unobservable. None if too few points."""
+def surface_normals(points_xy: np.ndarray, voxel: float, k: int):
+    """Horizontal surface normals of a cloud (one per occupied voxel) and how line-like each
+    neighbourhood is (0: a blob, 1: a straight wall). None if too few points."""
     keys = np.floor(points_xy / voxel).astype(np.int64)
     _, idx = np.unique(keys, axis=0, return_index=True)
     p = points_xy[idx]
@@ -68,10 +67,41 @@ def normal_scatter(points_xy: np.ndarray, voxel: float, k: int) -> np.ndarray | 
     q = p[nb] - p[nb].mean(axis=1, keepdims=True)          # (n, k, 2)
     C = np.einsum("nki,nkj->nij", q, q) / k
     w, V = np.linalg.eigh(C)                                # ascending eigenvalues
-    normals = V[:, :, 0]
-    linearity = 1.0 - w[:, 0] / np.maximum(w[:, 1], 1e-12)
+    return V[:, :, 0], 1.0 - w[:, 0] / np.maximum(w[:, 1], 1e-12)
+
+
+def normal_scatter(points_xy: np.ndarray, voxel: float, k: int) -> np.ndarray | None:
+    """2x2 scatter of the horizontal surface normals, weighted by how line-like each
+    neighbourhood is. Its eigenvalues are the point-to-plane information on x and y: a small
+    one means translation along that direction is unobservable. None if too few points."""
+    found = surface_normals(points_xy, voxel, k)
+    return None if found is None else _scatter(*found)
+
+
+def _scatter(normals, linearity) -> np.ndarray:
     M = np.einsum("n,ni,nj->ij", linearity, normals, normals)
     return M / max(linearity.sum(), 1e-12)
+
+
+def frame_manhattan(points_xy: np.ndarray) -> tuple[float, float] | None:
+    """manhattan_angle of a cloud, from fine, small neighbourhoods (5 cm voxels, 5 points) that
+    lie on one straight wall (linearity above 0.9): coarser ones straddle corners and tilt."""
+    found = surface_normals(points_xy, 0.05, 5)
+    if found is None:
+        return None
+    normals, linearity = found
+    return manhattan_angle(normals, (linearity > 0.9).astype(float))
+
+
+def manhattan_angle(normals, linearity) -> tuple[float, float]:
+    """Dominant surface direction modulo 90 degrees, in the cloud's frame: (phi, strength).
+    phi in [-pi/4, pi/4) is the angle of the walls' normals folded onto one quadrant (the
+    circular mean of 4 x the normal angles, over 4); strength in [0, 1] is how well the
+    normals agree on it (1: every wall is parallel or perpendicular to the others)."""
+    a = 4.0 * np.arctan2(normals[:, 1], normals[:, 0])
+    w = linearity / max(linearity.sum(), 1e-12)
+    c, s = float(w @ np.cos(a)), float(w @ np.sin(a))
+    return math.atan2(s, c) / 4.0, math.hypot(c, s)
 
 
 def level_on_floor(p: np.ndarray, band: float = 0.03, max_tilt: float = 0.05,
@@ -125,6 +155,7 @@ class IcpResult:
     cov_delta: np.ndarray | None = None  # 3x3 of delta (icp_rel_sigma_*), same shaping
     n_points: int = 0
     ratio: float = float("nan")          # min/max eigenvalue of the normal scatter
+    manhattan: tuple[float, float] | None = None  # (phi, strength) of manhattan_angle, robot frame
 
 
 class IcpFrontEnd:
@@ -190,9 +221,10 @@ class IcpFrontEnd:
         n = len(pts)
         if n < cfg.min_points:
             return self._skip(prev_T, guess_T, "too_few_points", n)
-        M = normal_scatter(pts[:, :2], cfg.icp_voxel_m, cfg.normal_neighbours)
-        if M is None:
+        found = surface_normals(pts[:, :2], cfg.icp_voxel_m, cfg.normal_neighbours)
+        if found is None:
             return self._skip(prev_T, guess_T, "too_few_points", n)
+        M, manhattan = _scatter(*found), frame_manhattan(pts[:, :2])
         evals, evecs = np.linalg.eigh(M)
         ratio = float(evals[0] / max(evals[1], 1e-12))
         source, frame_down = icp.voxelize(pts)
@@ -235,12 +267,12 @@ class IcpFrontEnd:
         icp.last_delta = np.linalg.inv(prev_T) @ T
         icp.last_pose = T
         if reason:
-            return IcpResult(False, reason, pose=pose, n_points=n, ratio=ratio)
+            return IcpResult(False, reason, pose=pose, n_points=n, ratio=ratio, manhattan=manhattan)
         # Shape the covariance by the geometry: sigma^2 along the best-constrained horizontal
         # direction, up to sigma^2 / ratio along the weakest.
         return IcpResult(True, "", pose=pose, delta=delta,
                          cov=self._cov(info_xy, pose[2], cfg.icp_sigma_xy, cfg.icp_sigma_theta),
-                         cov_delta=cov_delta, n_points=n, ratio=ratio)
+                         cov_delta=cov_delta, n_points=n, ratio=ratio, manhattan=manhattan)
 
     @staticmethod
     def _cov(info_xy, theta, sigma_xy, sigma_theta) -> np.ndarray:
@@ -265,6 +297,7 @@ class LocalizerCounters:
     rejected_odom: int = 0   # of those, by the ICP-vs-odometry check
     degenerate: int = 0      # too few points or ill-conditioned geometry
     failed: int = 0          # kiss-icp errors, bad input
+    heading_updates: int = 0  # Manhattan heading measurements taken
     reasons: dict = field(default_factory=dict)
 
 
@@ -345,8 +378,33 @@ class Localizer:
                 # so that the track continues from the filter's pose, and use it from there.
                 self.icp_frame = compose(self.ekf.pose, relative_pose(res.pose, np.zeros(3)))
                 self._gated_in_row = 0
+        self._heading_update(res)
         self._reset_interval()
         return res
+
+    def _heading_update(self, res: IcpResult) -> None:
+        """Manhattan-world heading: in a building whose walls and shelves run along the map
+        axes, the dominant wall direction seen in a frame fixes the heading modulo 90 degrees.
+        Taken as an absolute heading measurement, it stops the slow heading drift that ICP's
+        local map cannot (it drifts with the robot), and it is what turns a few degrees of
+        heading error into metres of position error over a mission."""
+        c = self.cfg
+        if not c.manhattan_heading or res.manhattan is None:
+            return
+        phi, strength = res.manhattan
+        if strength < c.manhattan_min_strength:
+            return
+        quarter = math.pi / 2
+        yaw = self.ekf.pose[2]
+        z = quarter * round((yaw + phi) / quarter) - phi   # the axis-aligned heading nearest yaw
+        if self.ekf.update_heading(float(wrap_angle(z)), c.manhattan_sigma_rad ** 2):
+            self.counters.heading_updates += 1
+            # Turn the ICP frame about the robot so that the ICP track takes the corrected
+            # heading too; otherwise the next absolute ICP update pulls the heading back.
+            icp_pose = self.icp.pose
+            here = compose(self.icp_frame, icp_pose)
+            here[2] = self.ekf.pose[2]
+            self.icp_frame = compose(here, relative_pose(icp_pose, np.zeros(3)))
 
     def _ekf_update(self, res: IcpResult) -> bool:
         if self.cfg.icp_update == "relative":

@@ -35,6 +35,18 @@ class EstimationConfig(Section):
     icp_reanchor_after: int = Field(
         3, ge=1, description="absolute updates: after this many EKF-gated frames in a row the "
         "ICP frame is moved so that its track continues from the filter's pose")
+    max_turn_per_frame_rad: float = Field(
+        0.4, gt=0, description="realistic perception: robots turn at most this much between "
+        "camera frames (ICP keeps overlap with its map)")
+    manhattan_heading: bool = Field(
+        False, description="take the dominant wall direction of each frame as a heading "
+        "measurement modulo 90 deg (walls and shelves run along the map axes); off by "
+        "default: it helps on the localize route but snaps to the wrong axis once a heading "
+        "error passes 45 deg, which collisions in missions produce")
+    manhattan_min_strength: float = Field(
+        0.7, ge=0, le=1, description="least agreement of the frame's wall normals on one "
+        "axis pair (resultant length of 4x their angles) for a heading measurement")
+    manhattan_sigma_rad: float = Field(0.02, gt=0, description="std of that heading measurement")
     icp_planar: bool = Field(True, description="project each ICP pose to SE2 (x, y, yaw)")
     icp_initial_threshold_m: float = Field(0.5, gt=0,
                                            description="KISS-ICP adaptive threshold start")

@@ -1,6 +1,10 @@
 """Depth image -> 2D rays for the occupancy grid, in whatever frame the pose is given
 (the robot's estimate in realistic mode). One ray per image column: free up to the nearest
-obstacle, or up to the farthest floor seen when the column holds no obstacle."""
+obstacle, or up to the farthest floor seen when the column holds no obstacle.
+
+Free space is marked only out to `free_range` (the range at which a target on that floor
+would be detected): floor seen farther away, down a long aisle, is not searched, and marking it
+free would take its frontier away while a target there is still unseen."""
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -25,10 +29,11 @@ class ColumnRays:
     """Precomputes per-column geometry for one camera."""
 
     def __init__(self, K: Intrinsics, cam_x: float, cam_z: float, max_range: float, col_stride: int = 2,
-                 self_radius: float = 0.0):
+                 self_radius: float = 0.0, free_range: float | None = None):
         self.K = K
         self.cam_x, self.cam_z = cam_x, cam_z
         self.max_range = max_range
+        self.free_range = max_range if free_range is None else min(free_range, max_range)
         self.self_radius = self_radius  # points this close to the base centre are the robot itself
         self.cols = np.arange(0, K.width, col_stride)
         xn, yn = pixel_grid(K)
@@ -48,8 +53,9 @@ class ColumnRays:
         floor = valid & (z_robot <= floor_top) & (horiz <= self.max_range)
         r_obs = np.where(obstacle, horiz, np.inf).min(axis=0)
         r_floor = np.where(floor, horiz, 0.0).max(axis=0)
-        hit = np.isfinite(r_obs)
-        r = np.where(hit, r_obs, r_floor)
+        hit = r_obs <= self.free_range
+        r = np.where(hit, r_obs, np.minimum(np.maximum(r_floor, np.where(np.isfinite(r_obs), r_obs, 0.0)),
+                                            self.free_range))
         keep = r > 0.05
         x, y, th = pose
         cx, cy = x + self.cam_x * np.cos(th), y + self.cam_x * np.sin(th)
