@@ -93,6 +93,7 @@ class Agent:
         self.cov = np.zeros((3, 3))
         self.last_t = 0.0
         self.max_omega = turn_limit(cfg)
+        self.final_approach = False   # this tick: driving up to the target to pick it up
 
     def pose_cov(self) -> np.ndarray:
         return self.cov
@@ -146,6 +147,7 @@ class Agent:
         if self.misses >= MISS_LIMIT:
             self.know.objects.gone.add(e.id)
             self.events.append(f"gone:{e.id}")
+            self._release(e.id, self.last_t)   # tells the team it is absent (status_message)
             self._drop_task()
 
     # ------------------------------------------------------------------ decisions
@@ -297,6 +299,8 @@ class Agent:
     def control(self, t: float, dt: float) -> tuple[float, float]:
         """Wheel command (v, w) for this control tick, through the safety layer."""
         v, w = self._command(t, dt)
+        if self.final_approach:   # the box ahead is the one to pick up: _approach minds it
+            return v, w
         return self._safe(v), w
 
     def _safe(self, v: float) -> float:
@@ -313,6 +317,7 @@ class Agent:
         return v
 
     def _command(self, t: float, dt: float) -> tuple[float, float]:
+        self.final_approach = False
         if not self.alive:
             return 0.0, 0.0
         self.history.append((t, self.pose[0], self.pose[1]))
@@ -333,6 +338,7 @@ class Agent:
                 self.want_pickup = True
                 return 0.0, 0.0
             if d < FINAL_APPROACH_M:
+                self.final_approach = True
                 return self._approach(e.x, e.y)
         if self.path is None:
             return 0.0, 0.0

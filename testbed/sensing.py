@@ -10,10 +10,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from testbed.history import Rows
 from testbed.perception.detection import Detection, ideal_detections
 from testbed.perception.team_mask import team_mask
 from testbed.sensors.camera_model import T_robot_camera, depth_to_points_robot
 
+TRACKS = ("true", "ekf", "odom", "icp")   # the poses recorded every control tick, for the ATE
 ICP_STRIDE = 2   # every second pixel: ~2,500 points a 128x96 frame, plenty for registration
 
 
@@ -30,7 +32,7 @@ class Seen:
 class IdealSensing:
     def __init__(self, robot, episode):
         self.robot, self.ep = robot, episode
-        self.track = {"true": [], "ekf": [], "odom": [], "icp": []}
+        self.track = Rows(2 * len(TRACKS))   # the pose is the true one: nothing recorded
 
     def control_tick(self, dt: float):
         pose = self.robot.true_pose()
@@ -74,7 +76,7 @@ class RealisticSensing:
         self.T_robot_cam = T_robot_camera(robot.cam_x, robot.cam_z)
         self.detector = detector
         self.last_wheels = np.array(robot.wheel_angles())
-        self.track = {"true": [], "ekf": [], "odom": [], "icp": []}
+        self.track = Rows(2 * len(TRACKS))   # per control tick: x, y of each of TRACKS
 
     def control_tick(self, dt: float):
         wheels = np.array(self.robot.wheel_angles())
@@ -86,10 +88,8 @@ class RealisticSensing:
         return tuple(self.loc.pose_ekf), self.loc.cov
 
     def _record(self) -> None:
-        self.track["true"].append(self.robot.true_pose()[:2])
-        self.track["ekf"].append(self.loc.pose_ekf[:2].copy())
-        self.track["odom"].append(self.loc.pose_odom[:2].copy())
-        self.track["icp"].append(self.loc.pose_icp[:2].copy())
+        loc = self.loc
+        self.track.append(*self.robot.true_pose()[:2], *loc.pose_ekf[:2], *loc.pose_odom[:2], *loc.pose_icp[:2])
 
     def camera(self, frame, eye, agent) -> Seen:
         # a calibrated self-mask: the robot knows which pixels its own body covers
@@ -98,9 +98,12 @@ class RealisticSensing:
         with prof.stage("noise"):
             depth = self.depth_noise.apply(clean)
             rgb = self.rgb_noise.apply(frame.rgb)
-        team = team_mask(rgb)   # teammates move: never register the scan against them
+        team = team_mask(rgb)
         with prof.stage("icp"):
-            static = np.where(team, np.nan, depth)
+            # teammates and boxes (carried ones ride on teammates) move: never register the
+            # scan against them
+            movable = team | (self.detector.classify(rgb) >= 0)
+            static = np.where(movable, np.nan, depth)
             self.loc.camera_frame(depth_to_points_robot(static, self.K, self.T_robot_cam, stride=ICP_STRIDE))
         pose = tuple(self.loc.pose_ekf)
         agent.pose, agent.cov = pose, self.loc.cov
@@ -132,10 +135,10 @@ class RealisticSensing:
     def ate(self) -> dict:
         from testbed.estimation.ate import ate_rmse
 
-        true = np.array(self.track["true"])
-        if len(true) == 0:
+        xy = self.track.array()
+        if len(xy) == 0:
             return {}
-        return {k: float(ate_rmse(true, np.array(self.track[k]))) for k in ("ekf", "odom", "icp")}
+        return {k: float(ate_rmse(xy[:, 0:2], xy[:, 2 * i:2 * i + 2])) for i, k in enumerate(TRACKS) if i}
 
 
 def agent_in_depot(agent, xyz) -> bool:

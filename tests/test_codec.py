@@ -77,7 +77,7 @@ messages = st.one_of(
     semantic_updates(),
     st.builds(Claim, headers(), u32, st.integers(0, 255), st.floats(0, 1e6), finite),
     st.builds(StatusChange, headers(), u32, st.sampled_from(list(Status)), st.integers(-1, 254),
-              st.floats(0, 1e6), finite, finite, finite, st.sampled_from(["", "red", "blue"])),
+              st.floats(0, 1e6), finite, finite, finite, st.sampled_from(["", "red", "blue"]), st.booleans()),
     st.builds(Heartbeat, headers(), st.booleans(), st.integers(-1, 2**32 - 2), st.none() | st.tuples(finite, finite)),
     raw_payloads(),
 )

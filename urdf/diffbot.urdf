@@ -1,15 +1,16 @@
 <?xml version="1.0"?>
 <!-- Differential-drive robot of primitive shapes (cheap to render). Base origin at the wheel
      axle, so spawn it at z = wheel radius. Camera optical axis looks along +x, 0.4 m above ground.
-     The body (frictionless, see diffdrive.py) encloses the wheels: a wheel sticking out
-     (0.21 + 0.08 m) caught a turning teammate's wheel and spun the robot against its odometry. -->
+     The wheels sit inside the body's radius (0.165 + 0.08 < 0.25 m), so only the frictionless
+     body (see diffdrive.py) touches others: a wheel that stuck out caught a turning teammate's
+     wheel and spun the robot against its odometry. -->
 <robot name="diffbot">
   <material name="body"><color rgba="0.9 0.55 0.1 1"/></material>
   <material name="black"><color rgba="0.1 0.1 0.1 1"/></material>
   <link name="base_link">
-    <inertial><origin xyz="0 0 0.08"/><mass value="10.0"/><inertia ixx="0.25200" iyy="0.25200" izz="0.45000" ixy="0" ixz="0" iyz="0"/></inertial>
-    <visual><origin xyz="0 0 0.08"/><geometry><cylinder radius="0.30" length="0.18"/></geometry><material name="body"/></visual>
-    <collision><origin xyz="0 0 0.08"/><geometry><cylinder radius="0.30" length="0.18"/></geometry></collision>
+    <inertial><origin xyz="0 0 0.08"/><mass value="10.0"/><inertia ixx="0.18325" iyy="0.18325" izz="0.31250" ixy="0" ixz="0" iyz="0"/></inertial>
+    <visual><origin xyz="0 0 0.08"/><geometry><cylinder radius="0.25" length="0.18"/></geometry><material name="body"/></visual>
+    <collision><origin xyz="0 0 0.08"/><geometry><cylinder radius="0.25" length="0.18"/></geometry></collision>
   </link>
   <link name="left_wheel">
     <inertial><origin xyz="0 0 0"/><mass value="0.5"/><inertia ixx="0.00087" iyy="0.00087" izz="0.00160" ixy="0" ixz="0" iyz="0"/></inertial>
@@ -18,7 +19,7 @@
   </link>
   <joint name="left_wheel_joint" type="continuous">
     <parent link="base_link"/><child link="left_wheel"/>
-    <origin xyz="0 0.21 0"/><axis xyz="0 1 0"/>
+    <origin xyz="0 0.165 0"/><axis xyz="0 1 0"/>
     <limit effort="40" velocity="30"/>
   </joint>
   <link name="right_wheel">
@@ -28,7 +29,7 @@
   </link>
   <joint name="right_wheel_joint" type="continuous">
     <parent link="base_link"/><child link="right_wheel"/>
-    <origin xyz="0 -0.21 0"/><axis xyz="0 1 0"/>
+    <origin xyz="0 -0.165 0"/><axis xyz="0 1 0"/>
     <limit effort="40" velocity="30"/>
   </joint>
   <link name="front_caster">

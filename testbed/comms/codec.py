@@ -22,7 +22,7 @@ bytes, and every rounding below is to the nearest step, so the error is at most 
   at 1 cm (+-327 m), theta u16 over a full turn (~0.1 mrad), sigma u16 at 1 mm (clipped to
   1 mm .. 65.5 m), status 2 bits + (claimer + 1) 6 bits (claimer -1 .. 62), stamp float32.
 - claim: entity u32, claimer u8, stamp float64, cost float32.
-- status change: entity u32, status u8, robot u8, stamp float64, x, y, z float32, label.
+- status change: entity u32, status u8 (bit 7: found absent), robot u8, stamp float64, x, y, z float32, label.
 - heartbeat: flags u8 (busy, has goal), target u32 (0xFFFFFFFF = none), goal 2 x float32.
 - raw: RGB-D (rgb bytes, depth uint16 mm, intrinsics float32) or cloud (float32 Nx3); never
   compressed: the raw baseline sends what the sensor gives.
@@ -69,6 +69,7 @@ _EDGES = struct.Struct(">HH4f")                  # H, W, cell, origin x, origin 
 _ANCHORS = struct.Struct(">If3B3i")              # N, step, xy/z/conf bits, origin index
 _CLAIM = struct.Struct(">IBdf")
 _STATUS = struct.Struct(">IBBd3f")
+ABSENT_BIT = 0x80   # in a status change's status byte: the entity was found not to be there
 _HEARTBEAT = struct.Struct(">BI")
 _GOAL = struct.Struct(">2f")
 _RGBD = struct.Struct(">HH4f")
@@ -423,7 +424,8 @@ def _parts(msg, compress: bool) -> tuple[int, list[tuple[str, bytes]]]:
                            _float(msg.stamp, "stamp"), _f32(msg.cost, "cost"))
         return TYPE_CLAIM, [("header", hdr), ("claims", body)]
     if isinstance(msg, StatusChange):
-        body = _STATUS.pack(_int(msg.entity_id, 0, 2**32 - 1, "entity_id"), _int(int(msg.status), 0, 3, "status"),
+        status_byte = _int(int(msg.status), 0, 3, "status") | (ABSENT_BIT if msg.absent else 0)
+        body = _STATUS.pack(_int(msg.entity_id, 0, 2**32 - 1, "entity_id"), status_byte,
                             # the holder, -1 (released) to 254, sent as holder + 1
                             _int(msg.robot_id, -1, 254, "robot_id") + 1, _float(msg.stamp, "stamp"),
                             *(_f32(v, "position") for v in (msg.x, msg.y, msg.z)))
@@ -458,9 +460,10 @@ def _dec_body(kind: int, r: _Reader, version: int):
     if kind == TYPE_STATUS:
         entity, status, robot, stamp, x, y, z = r.unpack(_STATUS)
         _finite((stamp, x, y, z), "status")
+        absent, status = bool(status & ABSENT_BIT), status & ~ABSENT_BIT
         if status > 3:
             raise CodecError("bad status")
-        return StatusChange(header, entity, Status(status), robot - 1, stamp, x, y, z, r.label())
+        return StatusChange(header, entity, Status(status), robot - 1, stamp, x, y, z, r.label(), absent)
     if kind == TYPE_HEARTBEAT:
         flags, target = r.unpack(_HEARTBEAT)
         if flags > 3:

@@ -115,6 +115,7 @@ class StatusChange(_ArrayEq):
     y: float
     z: float
     label: str = ""             # lets a receiver that never saw the entity create it
+    absent: bool = False        # the holder looked where it should be and it is not there
 
 
 @dataclass(eq=False)
