@@ -19,18 +19,22 @@ Every packet sent goes to every other robot, each receiver drawing its own fate:
   bitrate_bps: the shared medium carries one packet at a time. A packet is delivered in step
   step + floor(delay / step_s), so the same step when the delay is under one step.
 All randomness comes from the Generator passed in.
+`records` keeps the latest RECORD_LOG packets' records (a long episode's stays bounded); `stats`
+counts every outcome.
 """
 from __future__ import annotations
 
 import heapq
 import math
-from collections import Counter
+from collections import Counter, deque
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from testbed.comms.codec import TYPE_FRAGMENT, packet_kind
 from testbed.comms.settings import ChannelConfig
+
+RECORD_LOG = 4096   # packet records kept
 
 
 def path_loss_db(d: float, cfg: ChannelConfig) -> float:
@@ -78,7 +82,8 @@ class Channel:
             raise ValueError("step_s must be positive")
         self.cfg, self.n, self.rng, self.step_s = cfg, n_robots, rng, step_s
         self.blackouts = [tuple(w) for w in cfg.blackouts] + [tuple(w) for w in blackouts]
-        self.records: list[PacketRecord] = []
+        self.records: deque[PacketRecord] = deque(maxlen=RECORD_LOG)   # the latest packets
+        self.sent = 0                                                   # packets sent so far
         self.stats: Counter = Counter()
         self._pending: list[tuple[int, int, int, int, bytes]] = []  # due, pid, receiver, sender, data
         self._air_step, self._air_bits = None, 0
@@ -99,9 +104,10 @@ class Channel:
         self._air_bits += bits
         delay = self.cfg.latency_s + (self._air_bits / self.cfg.bitrate_bps if self.cfg.bitrate_bps else 0.0)
         due = step + math.floor(delay / self.step_s + 1e-9)
-        rec = PacketRecord(len(self.records), step, sender, packet_kind(packet), bits, due,
+        rec = PacketRecord(self.sent, step, sender, packet_kind(packet), bits, due,
                            fragment=len(packet) > 1 and packet[1] == TYPE_FRAGMENT)
         self.records.append(rec)
+        self.sent += 1
         blackout = self.in_blackout(step) or self.in_blackout(due)
         if self.cfg.loss_model == "range" and positions is None:
             raise ValueError("the range loss model needs robot positions")

@@ -20,25 +20,34 @@ Choices:
   where it fell). Entities keep the place the target was seen at, so comparing with the
   carrier or the depot would lose them in transport.
 - Cheap, it runs every step: columns are plain lists extended per robot.
+- Bounded over long runs when given a path (an episode run into a folder): every FLUSH_ROWS
+  rows go to `<path>.part` as a Parquet row group and leave memory, except the four columns
+  the trace checks need (step, robot, status, truth: 9 bytes a row, `metric_columns()`);
+  `write(path)` finishes the file and renames it into place. The file holds the same table.
 """
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import numpy as np
 import pyarrow as pa
-import pyarrow.parquet as pq
+
+from testbed.trace import ParquetStream, write_table_atomic
 
 COLUMNS = ("step", "robot", "entity", "label", "x", "y", "status", "claimer", "truth")
+METRIC_TYPES = {"step": np.int32, "robot": np.int16, "status": np.int8, "truth": np.int16}   # as in table()
+FLUSH_ROWS = 8192
 
 
 class EntityLog:
-    def __init__(self, target_labels, gate_m: float):
+    def __init__(self, target_labels, gate_m: float, path: Path | None = None, flush_rows: int = FLUSH_ROWS):
         self.labels = np.asarray(list(target_labels), dtype=object)
         self.gate = gate_m
         self.rest = np.full((len(self.labels), 2), np.nan)
-        self.columns: dict[str, list] = {c: [] for c in COLUMNS}
+        self.columns: dict[str, list] = {c: [] for c in COLUMNS}   # rows not yet written
+        self.stream = ParquetStream(path) if path is not None else None
+        self.flush_rows = flush_rows
+        self._written: list[dict[str, np.ndarray]] = []   # metric columns of the rows written
         # (robot, id(entity object)) -> (truth, the object: held, so its id() is never reused)
         self._truth: dict[tuple[int, int], tuple[int, object]] = {}
 
@@ -50,6 +59,22 @@ class EntityLog:
         shared = len(tables) < len(agents)
         for a in tables.values():
             self._record_table(step, -1 if shared else a.id, a.know.objects.entities.values())
+        if self.stream is not None and len(self.columns["step"]) >= self.flush_rows:
+            self._flush()
+
+    def _flush(self) -> None:
+        self._written.append({k: np.asarray(self.columns[k], dtype=t) for k, t in METRIC_TYPES.items()})
+        self.stream.write(self.table())
+        self.columns = {c: [] for c in COLUMNS}
+
+    @property
+    def rows_in_memory(self) -> int:
+        return len(self.columns["step"])
+
+    def metric_columns(self) -> dict[str, np.ndarray]:
+        """step, robot, status and truth of every row logged, for the trace checks."""
+        parts = self._written + [{k: np.asarray(self.columns[k], dtype=t) for k, t in METRIC_TYPES.items()}]
+        return {k: np.concatenate([p[k] for p in parts]) for k in METRIC_TYPES}
 
     def _record_table(self, step: int, robot: int, entities) -> None:
         ents = list(entities)
@@ -97,6 +122,9 @@ class EntityLog:
         })
 
     def write(self, path: Path) -> None:
-        tmp = Path(str(path) + ".part")
-        pq.write_table(self.table(), tmp, compression="zstd")
-        os.replace(tmp, path)
+        """Write the log to path; a streamed log (to that path) is finished instead."""
+        if self.stream is not None:
+            self.stream.check(path)
+            self.stream.close(self.table())
+        else:
+            write_table_atomic(self.table(), path)
