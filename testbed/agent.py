@@ -31,6 +31,9 @@ SAFETY_SLOW_V = 0.25
 PICKUP_AT = 0.8          # try a pickup inside this fraction of the reach
 FINAL_APPROACH_M = 1.2
 SKIP_S = 30.0
+TEAMMATE_BLOCK_M = 0.45    # planning: a path this close to a teammate's centre would touch it
+TEAMMATE_SOFT_M = 1.0      # ... and within this much it costs extra
+TEAMMATE_SOFT_COST = 4.0
 
 
 @dataclass
@@ -241,21 +244,26 @@ class Agent:
         """Not heard from for the claim timeout: maybe dead, and then an obstacle."""
         return self.last_t - mate.heard > self.co.claim_timeout_s
 
-    def _teammate_block(self, grid: OccupancyGrid) -> np.ndarray | None:
+    def _teammate_cost(self, grid: OccupancyGrid) -> tuple[np.ndarray, np.ndarray] | None:
+        """Teammates near me (or silent: maybe dead) as obstacles for planning: a disk of
+        TEAMMATE_BLOCK_M around each that no path enters (two bodies would overlap), and a
+        dearer ring out to TEAMMATE_SOFT_M that paths pass through only when there is no room
+        beside it. A hard block as wide as an aisle made robots meeting in one plan detours,
+        drive back into range of each other and turn again, for hundreds of steps."""
         near = [m.xy for j, m in self.know.teammates.items()
                 if j != self.id and (math.dist(m.xy, self.pose[:2]) < 4.0 or self.silent(m))]
         if not near:
             return None
-        mask = np.zeros((grid.nx, grid.ny), bool)
-        r = int(math.ceil(0.55 / grid.cell))
+        centres = (np.indices((grid.nx, grid.ny)) + 0.5) * grid.cell
+        d = np.full((grid.nx, grid.ny), np.inf)
         for x, y in near:
-            i, j = int(x / grid.cell), int(y / grid.cell)
-            mask[max(i - r, 0):i + r + 1, max(j - r, 0):j + r + 1] = True
-        return mask
+            d = np.minimum(d, np.hypot(centres[0] - x, centres[1] - y))
+        return d < TEAMMATE_BLOCK_M, np.where(d < TEAMMATE_SOFT_M, TEAMMATE_SOFT_COST, 0.0)
 
     def _plan(self, t: float) -> None:
         grid = self.know.grid
-        cost = planner.cell_costs(grid, self.co.inflate_m, self._teammate_block(grid))
+        mates = self._teammate_cost(grid)
+        cost = planner.cell_costs(grid, self.co.inflate_m, *(mates or ()))
         cm = planner.plan_from(grid, self.pose[:2], cost)
         self.last_plan_t = t
         goal_cell = None
@@ -368,16 +376,19 @@ class Agent:
         return v, w
 
     def _yield(self, v: float) -> float:
-        """Slow for a teammate close ahead; the higher id gives way."""
+        """Slow for a teammate close ahead *in my lane* (within two body radii of my heading
+        line, so two robots can pass side by side); the higher id gives way."""
         x, y, th = self.pose
+        c, s = math.cos(th), math.sin(th)
+        lane = 2 * self.cfg.robot.radius
         for j, m in self.know.teammates.items():
             if j == self.id:
                 continue
             dx, dy = m.xy[0] - x, m.xy[1] - y
-            d = math.hypot(dx, dy)
-            if d < 1.2 and abs(wrap(math.atan2(dy, dx) - th)) < 0.9:
-                if j < self.id or d < 0.7:
-                    return min(v, 0.15 if d > 0.7 else 0.0)
+            ahead, side = c * dx + s * dy, -s * dx + c * dy
+            if 0.0 < ahead < 1.2 and abs(side) < lane:
+                if j < self.id or ahead < 0.7:
+                    return min(v, 0.15 if ahead > 0.7 else 0.0)
         return v
 
     def _stuck(self, t: float) -> bool:

@@ -60,14 +60,18 @@ class CostMap:
         return int(ii.flat[k]), int(jj.flat[k])
 
 
-def cell_costs(grid: OccupancyGrid, inflate_m: float, extra_blocked: np.ndarray | None = None) -> np.ndarray:
-    """Per-cell traversal cost; inf where blocked."""
+def cell_costs(grid: OccupancyGrid, inflate_m: float, extra_blocked: np.ndarray | None = None,
+               extra_cost: np.ndarray | None = None) -> np.ndarray:
+    """Per-cell traversal cost; inf where blocked. extra_blocked and extra_cost (added per
+    cell) are dynamic obstacles: teammates."""
     blocked = grid.inflated(inflate_m)
-    if extra_blocked is not None:
-        blocked |= extra_blocked
     cost = np.where(grid.known(), 1.0, UNKNOWN_COST)
     near = ndimage.binary_dilation(blocked, iterations=2)
     cost = cost + NEAR_COST * (near & ~blocked)
+    if extra_blocked is not None:
+        blocked |= extra_blocked
+    if extra_cost is not None:
+        cost = cost + extra_cost
     cost[blocked] = np.inf
     return cost
 

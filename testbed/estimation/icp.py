@@ -397,6 +397,8 @@ class Localizer:
         quarter = math.pi / 2
         yaw = self.ekf.pose[2]
         z = quarter * round((yaw + phi) / quarter) - phi   # the axis-aligned heading nearest yaw
+        if abs(wrap_angle(z - yaw)) > c.manhattan_max_correction_rad:
+            return   # too near the 45 degree ambiguity to tell which axis this is
         if self.ekf.update_heading(float(wrap_angle(z)), c.manhattan_sigma_rad ** 2):
             self.counters.heading_updates += 1
             # Turn the ICP frame about the robot so that the ICP track takes the corrected

@@ -47,6 +47,9 @@ class EstimationConfig(Section):
         0.7, ge=0, le=1, description="least agreement of the frame's wall normals on one "
         "axis pair (resultant length of 4x their angles) for a heading measurement")
     manhattan_sigma_rad: float = Field(0.02, gt=0, description="std of that heading measurement")
+    manhattan_max_correction_rad: float = Field(
+        0.3, gt=0, le=0.785, description="a heading measurement further than this from the "
+        "estimate is not used (beyond it, which axis the walls are becomes a guess)")
     icp_planar: bool = Field(True, description="project each ICP pose to SE2 (x, y, yaw)")
     icp_initial_threshold_m: float = Field(0.5, gt=0,
                                            description="KISS-ICP adaptive threshold start")

@@ -1,19 +1,25 @@
 """Reproduce the paper's headline comparison: run the `paper` preset (warehouse, 4 and 6
 robots, semantic vs raw, the same seeds for both modes), write its report and return the table
-of our medians beside the paper's numbers."""
+of our medians beside the paper's numbers.
+
+By default the robots perceive as the paper's do (`perception: ideal`: true pose, targets
+from the segmentation); `perception="realistic"` runs the same comparison on estimated pose
+and noisy sensing, which is this testbed's addition (and about ten times slower)."""
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 from testbed.experiments import sweep
 
 
 def reproduce(out: str | Path, workers: int | None = None, seeds: int | None = None,
-              progress: bool = True) -> tuple[dict, Path, str]:
+              progress: bool = True, perception: str = "ideal") -> tuple[dict, Path, str]:
     """Returns the sweep summary, the report page and the side-by-side table as text."""
     from testbed.report import figures, html
 
     spec = sweep.with_seeds(sweep.preset("paper"), seeds)
+    spec = dataclasses.replace(spec, base={**spec.base, "perception.mode": perception})
     out = Path(out)
     summary = sweep.run_sweep(spec, out, workers=workers, progress=progress)
     page = html.build([out], out / "report")

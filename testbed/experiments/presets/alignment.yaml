@@ -1,0 +1,10 @@
+# Does cross-robot frame alignment pay off? Semantic mode at twice the nominal odometry and
+# sensor noise, 4 robots, alignment on and off, the same seeds for both. Compare the scene
+# metrics anchor_error_m and object_error_m (medians over seeds) between the two arms.
+# 300 steps: the scene is scored where it stands then, whether or not the mission is done.
+name: alignment
+world: warehouse
+base: {mode: semantic, run.robots: 4, noise.scale: 2.0, run.max_steps: 300}
+grid:
+  scene.align: [true, false]
+seeds: [0, 1, 2, 3, 4]
