@@ -138,7 +138,7 @@ def print_sweep(summary: dict) -> None:
 
 @cli.command()
 @click.argument("spec", required=False, type=click.Path())
-@click.option("--preset", default=None, help="a shipped sweep instead of SPEC: pose-noise, team-size, bandwidth, loss, paper")
+@click.option("--preset", default=None, help="a shipped sweep instead of SPEC: pose-noise, team-size, bandwidth, loss, paper, alignment")
 @click.option("--out", type=click.Path(), default=None, help="sweep folder (default sweeps/<name>)")
 @click.option("--workers", type=click.IntRange(min=1), default=None, help="parallel runs (local default 1; ray: all CPUs)")
 @click.option("--executor", type=click.Choice(["local", "ray"]), default="local")
@@ -171,11 +171,13 @@ def report(dirs, out):
 @click.option("--out", type=click.Path(), default="sweeps/paper", show_default=True)
 @click.option("--workers", type=click.IntRange(min=1), default=None, help="parallel runs")
 @click.option("--seeds", type=click.IntRange(min=1), default=None, help="seeds 0..N-1 (default 0, 1, 2)")
-def reproduce(out, workers, seeds):
+@click.option("--perception", type=click.Choice(["ideal", "realistic"]), default="ideal", show_default=True,
+              help="ideal: true pose, as the paper's robots; realistic: estimated pose, noisy sensing")
+def reproduce(out, workers, seeds, perception):
     """Run the paper's comparison (warehouse, 4 and 6 robots, semantic vs raw) and report it."""
     from testbed.experiments.reproduce import reproduce as run_paper
 
-    summary, page, table = run_paper(out, workers=workers, seeds=seeds)
+    summary, page, table = run_paper(out, workers=workers, seeds=seeds, perception=perception)
     print_sweep(summary)
     click.echo(f"  report   {page}\n\n{table}")
 
@@ -193,7 +195,7 @@ class BenchGroup(click.Group):
         return super().parse_args(ctx, args)
 
 
-@cli.group(cls=BenchGroup, invoke_without_command=True, subcommand_metavar="[perception ...]")
+@cli.group(cls=BenchGroup, invoke_without_command=True, subcommand_metavar="[perception|memory ...]")
 @click.argument("world", default="warehouse")
 @click.option("--robots", type=int, default=6)
 @click.option("--mode", type=click.Choice(MODES), default="semantic")
@@ -206,7 +208,8 @@ class BenchGroup(click.Group):
 def bench(ctx, world, robots, mode, perception, steps, seed, overrides, as_json):
     """Time a fixed scenario stage by stage (real-time factor, memory, pipeline / render).
 
-    `testbed bench perception` instead times render, edges, anchors and detection per image."""
+    `testbed bench perception` instead times render, edges, anchors and detection per image;
+    `testbed bench memory` follows memory over a long episode."""
     if ctx.invoked_subcommand is not None:
         return
     from testbed.bench import format_bench, run_bench
@@ -235,6 +238,36 @@ def bench_perception(world, robots, poses, repeats, edge_size, seed, overrides, 
         Path(out).parent.mkdir(parents=True, exist_ok=True)
         Path(out).write_text(json.dumps(r, indent=2) + "\n")
     click.echo(json.dumps(r, indent=2) if as_json else format_perception_bench(r))
+
+
+@bench.command("memory")
+@click.argument("world", default="warehouse")
+@click.option("--robots", type=click.IntRange(1, 12), default=6, show_default=True)
+@click.option("--mode", type=click.Choice(MODES), default="semantic", show_default=True)
+@click.option("--steps", type=click.IntRange(2), default=1000, show_default=True,
+              help="steps to run (the episode goes on after the last delivery)")
+@click.option("--every", type=click.IntRange(1), default=50, show_default=True, help="sample every this many steps")
+@click.option("--baseline", type=click.IntRange(1), default=100, show_default=True,
+              help="growth is measured from this step on")
+@click.option("--seed", type=int, default=0)
+@click.option("--heap", is_flag=True, help="also trace the Python heap (tracemalloc: slow) and list what grew")
+@click.option("--trim/--no-trim", default=True, show_default=True,
+              help="also measure RSS after malloc_trim (memory live, not kept by the allocator) and judge on it")
+@click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE", help="e.g. perception.mode=ideal")
+@click.option("--out", type=click.Path(dir_okay=False), default=None, help="also write the figures as JSON")
+@click.option("--json", "as_json", is_flag=True, help="print the figures as JSON")
+def bench_memory(world, robots, mode, steps, every, baseline, seed, heap, trim, overrides, out, as_json):
+    """Memory over one long episode: RSS every --every steps, the sizes of what could grow,
+    and whether anything grows after step --baseline beyond the scene's bounded size."""
+    from testbed.bench_memory import format_memory_bench, run_memory_bench
+
+    if baseline >= steps:
+        raise click.UsageError(f"--baseline {baseline} must come before the last step ({steps})")
+    r = run_memory_bench(world, robots, mode, steps, every, seed, overrides, heap, baseline, trim)
+    if out:
+        Path(out).parent.mkdir(parents=True, exist_ok=True)
+        Path(out).write_text(json.dumps(r, indent=2) + "\n")
+    click.echo(json.dumps(r, indent=2) if as_json else format_memory_bench(r))
 
 
 def _register_commands_from_modules() -> None:

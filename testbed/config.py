@@ -127,7 +127,7 @@ class RobotSpec(Section):
     left_wheels: list[str] = ["left_wheel_joint"]
     right_wheels: list[str] = ["right_wheel_joint"]
     wheel_radius: float = Field(0.08, gt=0)
-    track: float = Field(0.42, gt=0, description="distance between left and right wheels [m]")
+    track: float = Field(0.33, gt=0, description="distance between left and right wheels [m]")
     max_speed: float = Field(1.0, gt=0, description="m/s")
     max_omega: float = Field(2.0, gt=0, description="rad/s")
     max_accel: float = Field(2.0, gt=0, description="m/s^2")
@@ -148,6 +148,8 @@ class RunConfig(Section):
     robots: int = Field(4, ge=1, le=12)
     seed: int = Field(0, ge=0)
     max_steps: int = Field(1500, ge=1)
+    stop_when_done: bool = Field(True, description="end the episode once every target is delivered; "
+                                 "false: always run max_steps (memory and speed runs)")
     threads: int = Field(1, ge=1, description="threads for torch and KISS-ICP in one episode")
     profile: bool = False
     snapshot_every: int = Field(100, ge=0, description="scene_<step>.png every this many steps and at the end "

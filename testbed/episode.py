@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 import pybullet as p
@@ -12,6 +13,7 @@ import pybullet as p
 from testbed.agent import Agent, Knowledge, Teammate
 from testbed.config import Config
 from testbed.coordination.grid import OccupancyGrid
+from testbed.history import Rows
 from testbed.perception.detection import Detection
 from testbed.perception.detection_score import DetectionScore
 from testbed.perception.mapping import ColumnRays
@@ -127,8 +129,11 @@ class Carry:
         tid = self.world.target_ids[k]
         p.resetBasePositionAndOrientation(tid, slot, [0, 0, 0, 1], physicsClientId=c)
         p.resetBaseVelocity(tid, [0, 0, 0], [0, 0, 0], physicsClientId=c)
+        # park it: static from now on, and out of the way. The filter must come after the
+        # mass change: making a body static re-enters it in the broadphase with the default
+        # filter, and parked boxes became invisible walls (the ring's rays skip them) in the depot
+        p.changeDynamics(tid, -1, mass=0, physicsClientId=c)
         p.setCollisionFilterGroupMask(tid, -1, 0, 0, physicsClientId=c)
-        p.changeDynamics(tid, -1, mass=0, physicsClientId=c)  # park it: static from now on
         self.state[k] = "delivered"
         self.delivered_count += 1
         return k
@@ -151,7 +156,10 @@ class Carry:
 
 
 class Episode:
-    def __init__(self, cfg: Config, progress=None):
+    def __init__(self, cfg: Config, progress=None, stream_dir=None):
+        """progress(step, delivered, targets) is called after every step. stream_dir: a folder
+        to stream the trace and the entity log to (trace.parquet, entities.parquet) as the
+        episode goes instead of holding them in memory; their write() there finishes them."""
         self.cfg = cfg
         self.progress = progress
         n = cfg.run.robots
@@ -167,16 +175,24 @@ class Episode:
         self.detector = self._make_detector()
         self._make_radio()
         self.sensing = self._make_sensing()
-        self.proximity = ProximityRing(self.world.client, self.world.target_ids, self.seeds.sensors,
+        # the ring sees boxes on the floor too (carried and parked ones collide with nothing):
+        # a robot passing one must not shove it away from where the team has it mapped
+        self.proximity = ProximityRing(self.world.client, (), self.seeds.sensors,
                                        0.01 * cfg.noise.scale, start_m=cfg.robot.radius)
         for a, rb in zip(self.agents, self.robots):
             a.pose = rb.true_pose()   # every robot knows where it starts
-        self.trace = Trace()
+        from testbed.scene.quality import duplicate_pursuits
+
+        trace_file = entities_file = None
+        if stream_dir is not None:
+            trace_file, entities_file = Path(stream_dir) / "trace.parquet", Path(stream_dir) / "entities.parquet"
+        self.trace = Trace(trace_file, per_step={"duplicate_pursuits": duplicate_pursuits})
         self.prof = Profiler(cfg.run.profile)
         self.edge_net = None
         self.det_score = DetectionScore(self.world.target_ids, self.world.target_labels,   # scoring only
                                         min_range_m=cfg.sensors.camera.min_range_m + cfg.world.targets.size / 2)
-        self.entity_log = EntityLog(self.world.target_labels, cfg.scene.object_gate_m)   # scoring only
+        self.entity_log = EntityLog(self.world.target_labels, cfg.scene.object_gate_m,   # scoring only
+                                    entities_file)
         self.snapshots = SnapshotTaker(cfg.run.snapshot_every, cfg.run.snapshot_robot)
 
     # ------------------------------------------------------------------ setup
@@ -260,8 +276,11 @@ class Episode:
         delivered_step = [-1] * n_targets
         distance = np.zeros(len(self.robots))
         prev_xy = np.array([rb.true_pose()[:2] for rb in self.robots])
-        true_paths = [[xy.copy()] for xy in prev_xy]
-        est_paths = [[xy.copy()] for xy in prev_xy]
+        true_paths = [Rows(2) for _ in prev_xy]
+        est_paths = [Rows(2) for _ in prev_xy]
+        for xy, true_path, est_path in zip(prev_xy, true_paths, est_paths):
+            true_path.append(*xy)
+            est_path.append(*xy)
         next_cam = 0.0
         t = 0.0
         wall0 = time.perf_counter()
@@ -295,8 +314,8 @@ class Episode:
                     a.decide(t)
             for i, (a, rb) in enumerate(zip(self.agents, self.robots)):
                 tx, ty, tth = rb.true_pose()
-                true_paths[i].append(np.array([tx, ty]))
-                est_paths[i].append(np.array(a.pose[:2]))
+                true_paths[i].append(tx, ty)
+                est_paths[i].append(*a.pose[:2])
                 self.trace.add(step=step, t=t, robot=i, x_true=tx, y_true=ty, yaw_true=tth,
                                x_est=a.pose[0], y_est=a.pose[1], yaw_est=a.pose[2], state=a.state,
                                target=-1 if a.target is None else a.target,
@@ -306,10 +325,11 @@ class Episode:
                                discovered=sum(s >= 0 for s in discovered_step),
                                delivered=self.carry.delivered_count)
                 a.events = []
+            self.trace.end_step()
             self._log_scene(step)
             if self.progress:
                 self.progress(step, self.carry.delivered_count, n_targets)
-            if self.carry.delivered_count == n_targets:
+            if cfg.run.stop_when_done and self.carry.delivered_count == n_targets:
                 break
         self.snapshots.maybe(step, self.agents, self.robots, last=True)
         wall = time.perf_counter() - wall0
@@ -318,7 +338,7 @@ class Episode:
             metrics["profile"] = self.prof.summary()
         self.world.close()
         return EpisodeResult(metrics, self.trace, self.layout,
-                             [np.array(pth) for pth in true_paths], [np.array(pth) for pth in est_paths],
+                             [pth.array() for pth in true_paths], [pth.array() for pth in est_paths],
                              extras={"entities": self.entity_log, "snapshots": self.snapshots.items})
 
     def _log_scene(self, step: int) -> None:
@@ -478,8 +498,8 @@ class Episode:
         out = {
             "object_error_m": _median([quality.object_error_m(e, truth) for e in ents]),
             "duplicate_entities": int(max(quality.duplicate_entities(e, truth) for e in ents)),
-            "duplicate_pursuits": int(quality.duplicate_pursuits(self.trace.columns)),
-            **trace_checks.trace_metrics(self.entity_log.columns),
+            "duplicate_pursuits": int(self.trace.totals()["duplicate_pursuits"]),
+            **trace_checks.trace_metrics(self.entity_log.metric_columns()),
         }
         scenes = [a.know.scene for a in self.agents if a.know.scene is not None]
         if scenes:

@@ -30,8 +30,8 @@ def run_to_dir(cfg: Config, out: Path, progress=None, plot: bool = True) -> dict
     if stale.exists():
         stale.unlink()  # this folder is being rerun: its old result no longer describes it
     write_atomic(out / "config.yaml", config_mod.dump(cfg))
-    result = Episode(cfg, progress=progress).run()
-    result.trace.write(out / "trace.parquet")
+    result = Episode(cfg, progress=progress, stream_dir=out).run()   # trace and entity log streamed
+    result.trace.write(out / "trace.parquet")   # their last rows, and the files renamed into place
     result.extras["entities"].write(out / "entities.parquet")
     if plot:
         from testbed.report.plots import trajectory_plot

@@ -18,16 +18,23 @@ statuses wait behind raw payloads. With a queue bound it drops at the tail, as a
 transmit buffer does: an arriving packet that does not fit is lost, whatever it carries.
 
 Bits are 8 * len(packet): what crosses the channel.
+
+Drops are counted in `stats` by reason; the latest DROP_LOG are kept in `dropped`, and
+`drops_since(cursor)` hands a reader (a talker, every step) the ones it has not seen, so a
+long episode's log stays bounded.
 """
 from __future__ import annotations
 
 from collections import Counter, deque
 from dataclasses import dataclass
 from enum import IntEnum
+from itertools import islice
 from typing import Hashable, Iterable
 
 from testbed.comms.codec import split_packet
 from testbed.comms.settings import ChannelConfig
+
+DROP_LOG = 4096   # drops remembered; readers must look at least this often
 
 
 class Priority(IntEnum):
@@ -87,7 +94,8 @@ class Scheduler:
         self._q = [[deque() for _ in range(n_classes)] for _ in range(n_robots)]
         self._msg_id = [0] * n_robots
         self.completed: list[tuple[int, object]] = []       # (robot, tag) fully sent last step
-        self.dropped: list[tuple[int, object, str]] = []    # (robot, tag, why), cumulative
+        self.dropped: deque[tuple[int, object, str]] = deque(maxlen=DROP_LOG)   # (robot, tag, why), latest
+        self.drops = 0                                      # every drop so far
         self.stats: Counter = Counter()
 
     @classmethod
@@ -106,7 +114,7 @@ class Scheduler:
         elif key is None and cls >= Priority.STRUCTURE:
             key = cls
         if self.mode == "fifo" and self.queue_bits and self.queued_bits(robot) + 8 * len(packet) > self.queue_bits:
-            self.dropped.append((robot, tag, "tail-drop"))
+            self._log_drop(robot, tag, "tail-drop")
             self.stats["tail-drop"] += 1
             return
         packets = split_packet(packet, robot, self._msg_id[robot], self.max_bytes)
@@ -122,8 +130,19 @@ class Scheduler:
 
     def _drop(self, queue: deque, item: _Item, why: str) -> None:
         queue.remove(item)
-        self.dropped.append((item.robot, item.tag, why))
+        self._log_drop(item.robot, item.tag, why)
         self.stats[why] += 1
+
+    def _log_drop(self, robot: int, tag, why: str) -> None:
+        self.dropped.append((robot, tag, why))
+        self.drops += 1
+
+    def drops_since(self, seen: int) -> list[tuple[int, object, str]]:
+        """The drops after the first `seen` (a reader's cursor: it keeps `drops` for next time)."""
+        new = self.drops - seen
+        if new > len(self.dropped):
+            raise RuntimeError(f"{new} drops since the last read, only {DROP_LOG} kept: read them more often")
+        return list(islice(self.dropped, len(self.dropped) - new, None))
 
     def _bound(self, robot: int) -> None:
         """Drop not-started, non-urgent packets (lowest class, oldest first) while over bound."""

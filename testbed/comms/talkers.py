@@ -19,10 +19,13 @@ from testbed.comms.events import EventTrigger
 from testbed.comms.messages import (Anchors, EdgeMask, Header, Heartbeat, RawPayload, SemanticUpdate,
                                     StatusChange)
 from testbed.comms.codec import anchor_layout
+from testbed.comms.keygrid import KeyGrid
 from testbed.comms.radio import Radio
 from testbed.sensors.camera_model import Intrinsics
 
 MAX_OBJECTS = 20   # the paper's K
+SENT_MARGIN_M = 2.0   # sent cells and voxels: a grid over the world, the camera's range and this
+                      # margin around it (depth noise and drift reach beyond the walls); a set beyond
 GOAL_NEWS_M = 2.0  # a goal that moved this far is news
 
 
@@ -33,7 +36,8 @@ def header(agent, radio: Radio, t: float) -> Header:
 
 def status_message(agent, radio: Radio, eid: int, t: float) -> StatusChange:
     e = agent.know.objects.get(eid)
-    return StatusChange(header(agent, radio, t), e.id, e.status, e.claimer, t, e.x, e.y, e.z, e.label)
+    return StatusChange(header(agent, radio, t), e.id, e.status, e.claimer, t, e.x, e.y, e.z, e.label,
+                        absent=e.id in agent.know.objects.gone)
 
 
 class SemanticTalker:
@@ -44,9 +48,10 @@ class SemanticTalker:
         self.cell = p.edge_cell_m
         self.grid = p.edge_grid
         self.pending_cells: set[tuple[int, int]] = set()   # edge cells seen, not yet sent
-        self.sent_cells: set[tuple[int, int]] = set()
+        w, h, m, dz = *cfg.world.size, cfg.sensors.camera.max_range_m + SENT_MARGIN_M, SENT_MARGIN_M
+        self.sent_cells = KeyGrid.covering((-m, -m), (w + m, h + m), self.cell)
         self.pending_anchors: dict[tuple[int, int, int], tuple] = {}
-        self.sent_voxels: set[tuple[int, int, int]] = set()
+        self.sent_voxels = KeyGrid.covering((-m, -m, -dz), (w + m, h + m, cfg.world.wall_height + dz), p.anchor_voxel_m)
         self.in_flight: dict[int, tuple[set, set]] = {}      # tag -> (cells, voxels)
         self._tag = 0
         self._seen_drops = 0
@@ -57,13 +62,13 @@ class SemanticTalker:
     # ------------------------------------------------------------------ inputs
 
     def on_edges(self, cells_xy: np.ndarray) -> None:
-        keys = {(int(a), int(b)) for a, b in np.floor(cells_xy / self.cell).astype(np.int64)}
-        self.pending_cells |= keys - self.sent_cells
+        self.pending_cells |= self.sent_cells.missing(np.floor(cells_xy / self.cell).astype(np.int64))
 
     def on_anchors(self, points: np.ndarray, conf: np.ndarray) -> None:
         vox = np.floor(points / self.cfg.perception.anchor_voxel_m).astype(np.int64)
-        for k, p, c in zip(map(tuple, vox), points, conf):
-            if k not in self.sent_voxels and (k not in self.pending_anchors or c > self.pending_anchors[k][1]):
+        sent = self.sent_voxels.contains(vox)
+        for k, p, c, was_sent in zip(map(tuple, vox), points, conf, sent):
+            if not was_sent and (k not in self.pending_anchors or c > self.pending_anchors[k][1]):
                 self.pending_anchors[k] = (p, float(c))
 
     def heard(self, entities) -> None:
@@ -74,7 +79,7 @@ class SemanticTalker:
         """Voxels a teammate already sent are known to the team: not worth sending again."""
         vox = np.floor(points / self.cfg.perception.anchor_voxel_m).astype(np.int64)
         keys = set(map(tuple, vox))
-        self.sent_voxels |= keys
+        self.sent_voxels.add(vox)
         for k in keys:
             self.pending_anchors.pop(k, None)
 
@@ -158,14 +163,14 @@ class SemanticTalker:
         for tag in list(self.in_flight):
             cells, voxels = self.in_flight[tag]
             if tag in done:
-                self.sent_cells |= cells
-                self.sent_voxels |= voxels
+                self.sent_cells.add(cells)
+                self.sent_voxels.add(voxels)
                 del self.in_flight[tag]
-        for r, (tag, _s, _n), why in self.radio.scheduler.dropped[self._seen_drops:]:
+        for r, (tag, _s, _n), why in self.radio.scheduler.drops_since(self._seen_drops):
             if r == self.agent.id and tag in self.in_flight:
                 cells, _ = self.in_flight.pop(tag)
-                self.pending_cells |= cells - self.sent_cells
-        self._seen_drops = len(self.radio.scheduler.dropped)
+                self.pending_cells |= self.sent_cells.missing(cells)
+        self._seen_drops = self.radio.scheduler.drops
 
 
 class RawTalker:
