@@ -33,6 +33,16 @@ def write_table_atomic(table: pa.Table, path: Path) -> None:
     os.replace(tmp, path)
 
 
+def finish_table(stream: "ParquetStream | None", table: pa.Table, path: Path) -> None:
+    """Write a table to path atomically, or, if it was streamed (to that path), finish the
+    stream with its last rows."""
+    if stream is not None:
+        stream.check(path)
+        stream.close(table)
+    else:
+        write_table_atomic(table, path)
+
+
 class ParquetStream:
     """A Parquet file written one row group at a time to `<path>.part`, renamed to `path` by
     `close`. The first table written fixes the schema."""
@@ -107,8 +117,4 @@ class Trace:
 
     def write(self, path: Path) -> None:
         """Write the trace to path; a streamed trace (to that path) is finished instead."""
-        if self.stream is not None:
-            self.stream.check(path)
-            self.stream.close(self.table())
-        else:
-            write_table_atomic(self.table(), path)
+        finish_table(self.stream, self.table(), path)

@@ -32,7 +32,7 @@ from pathlib import Path
 import numpy as np
 import pyarrow as pa
 
-from testbed.trace import ParquetStream, write_table_atomic
+from testbed.trace import ParquetStream, finish_table
 
 COLUMNS = ("step", "robot", "entity", "label", "x", "y", "status", "claimer", "truth")
 METRIC_TYPES = {"step": np.int32, "robot": np.int16, "status": np.int8, "truth": np.int16}   # as in table()
@@ -123,8 +123,4 @@ class EntityLog:
 
     def write(self, path: Path) -> None:
         """Write the log to path; a streamed log (to that path) is finished instead."""
-        if self.stream is not None:
-            self.stream.check(path)
-            self.stream.close(self.table())
-        else:
-            write_table_atomic(self.table(), path)
+        finish_table(self.stream, self.table(), path)
