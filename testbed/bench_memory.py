@@ -291,6 +291,9 @@ def run_memory_bench(world: str = "warehouse", robots: int = 6, mode: str = "sem
     at_base, at_end = accounted_mib(base["sizes"], per_element), accounted_mib(end["sizes"], per_element)
     accounted = {g: at_end[g] - at_base[g] for g in GROUPS}
     unaccounted = end[judged] - base[judged] - sum(accounted.values())
+    mid = next(s for s in samples if s["step"] >= end["step"] / 2)   # the second half, past the warm-up
+    at_mid = accounted_mib(mid["sizes"], per_element)
+    unaccounted_late = end[judged] - mid[judged] - sum(at_end[g] - at_mid[g] for g in GROUPS)
     out = {
         "scenario": {"world": world, "robots": robots, "mode": mode, "perception": cfg.perception.mode,
                      "steps": steps, "every": every, "seed": seed, "overrides": list(overrides), "heap": heap,
@@ -304,6 +307,8 @@ def run_memory_bench(world: str = "warehouse", robots: int = 6, mode: str = "sem
         "accounted_growth_mib": accounted,
         "icp_bytes_per_point_measured": icp_bytes,
         "unaccounted_growth_mib": unaccounted,
+        "second_half_from_step": mid["step"],
+        "unaccounted_second_half_mib": unaccounted_late,
         "tolerance_mib": TOLERANCE_MIB,
         "bounded": unaccounted <= TOLERANCE_MIB,
         "sizes_at_baseline": base["sizes"],
@@ -356,5 +361,6 @@ def format_memory_bench(r: dict) -> str:
                  f"Accounted: bounded scene {acc['scene']:+.1f} MiB, output {acc['output']:+.1f} MiB, queues "
                  f"{acc['queues']:+.1f} MiB; the rest {r['unaccounted_growth_mib']:+.1f} MiB"
                  + (" (after malloc_trim)" if trim else "") + f" against {r['tolerance_mib']:.0f} MiB allowed: "
-                 + ("bounded" if r["bounded"] else "NOT bounded"))
+                 + ("bounded" if r["bounded"] else "NOT bounded")
+                 + f"; from step {r['second_half_from_step']} on, the rest is {r['unaccounted_second_half_mib']:+.1f} MiB")
     return "\n".join(lines)

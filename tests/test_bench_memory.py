@@ -42,6 +42,7 @@ def test_bench_memory_table_and_json(tmp_path):
                 "entity_log_rows_in_memory", "snapshot_bytes"):
         assert key in end
     assert res["icp_bytes_per_point_measured"] is None            # ideal perception: no KISS-ICP
+    assert res["second_half_from_step"] == 20 and "unaccounted_second_half_mib" in res
     assert res["file_bytes"]["trace.parquet"] > 0 and res["file_bytes"]["entities.parquet"] > 0
 
 
