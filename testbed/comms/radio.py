@@ -1,6 +1,6 @@
 """The team's radio for one episode: encode, queue under the shared budget, put on the
 lossy channel, verify and decode at each receiver. It counts the bits that really crossed
-the channel, by message section, and records every packet for the trace."""
+the channel, by message section, and keeps the latest packet records (the channel bounds them)."""
 from __future__ import annotations
 
 from collections import Counter
