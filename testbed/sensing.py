@@ -99,17 +99,18 @@ class RealisticSensing:
             depth = self.depth_noise.apply(clean)
             rgb = self.rgb_noise.apply(frame.rgb)
         team = team_mask(rgb)
+        label = self.detector.classify(rgb)   # target colour per pixel, for ICP and detection
         with prof.stage("icp"):
             # teammates and boxes (carried ones ride on teammates) move: never register the
             # scan against them
-            movable = team | (self.detector.classify(rgb) >= 0)
+            movable = team | (label >= 0)
             static = np.where(movable, np.nan, depth)
             self.loc.camera_frame(depth_to_points_robot(static, self.K, self.T_robot_cam, stride=ICP_STRIDE))
         pose = tuple(self.loc.pose_ekf)
         agent.pose, agent.cov = pose, self.loc.cov
         with prof.stage("detection"):
             dets, targets = self.detector.detect(rgb, depth, self.K, pose, self.robot.cam_x, self.robot.cam_z,
-                                                 target_size=self.cfg.world.targets.size)
+                                                 target_size=self.cfg.world.targets.size, label=label)
         dets = [d for d in dets if not agent_in_depot(agent, d.xyz)]
         return Seen(rgb, depth, dets, targets, team | self._teammate_pixels(depth, pose, agent))
 

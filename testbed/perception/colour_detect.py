@@ -107,12 +107,13 @@ class ColourDetector:
 
     def detect(self, rgb: np.ndarray, depth: np.ndarray, K: Intrinsics,
                pose: tuple[float, float, float], cam_x: float, cam_z: float,
-               target_size: float = 0.25) -> tuple[list[Detection], np.ndarray]:
+               target_size: float = 0.25, label: np.ndarray | None = None) -> tuple[list[Detection], np.ndarray]:
         """Detections (map frame = estimated world, truth=-1) and the mask of target pixels:
         every target-coloured blob that stands above the floor, carried ones included (they
-        are targets, not obstacles); the depot plate is not in it."""
+        are targets, not obstacles); the depot plate is not in it. label: classify(rgb), if
+        the caller already has it."""
         depth = np.asarray(depth, dtype=np.float32)
-        label = self.classify(rgb)
+        label = self.classify(rgb) if label is None else label
         mask = np.zeros(label.shape, bool)
         if not (label >= 0).any():
             return [], mask
