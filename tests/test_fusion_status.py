@@ -1,13 +1,14 @@
-"""A status change that says the entity is absent takes it out of the receiver's pool."""
+"""Status changes and heartbeats at the receiver: an absent entity leaves the pool; claims are
+soft state, refreshed and released by the holder's heartbeats."""
 from types import SimpleNamespace
 
 import numpy as np
 
 from testbed.comms.codec import decode, encode
-from testbed.comms.messages import Header, StatusChange
+from testbed.comms.messages import Header, Heartbeat, StatusChange
 from testbed.scene.fusion import Fusion
 from testbed.scene.objects import ObjectTable
-from testbed.types import Status
+from testbed.types import Entity, Status
 
 
 class Talker:
@@ -31,3 +32,49 @@ def test_absent_status_removes_the_entity_from_the_pool():
         objs = f.agent.know.objects
         assert objs.get(7) is not None
         assert (7 in objs.open_targets()) != absent
+
+
+def heartbeat(sender: int, t: float, target: int):
+    return decode(encode(Heartbeat(Header(sender, int(t), t, 0.0, 0.0, 0.0, np.eye(3) * 0.01), True, target)))
+
+
+def claimed_by(f, robot: int, t: float, eid: int = 7):
+    objs = f.agent.know.objects
+    e = objs.merge(Entity(eid, "red", 2.0, 3.0, 0.1, 0.0, 0.3, Status.UNASSIGNED, -1, 1.0))
+    objs.set_status(e, Status.CLAIMED, robot, t)
+    return e
+
+
+def test_a_heartbeat_naming_another_target_releases_a_stale_claim():
+    # robot 0 claimed 7 at t=10, then dropped it, and the release was lost
+    f = receiver()
+    e = claimed_by(f, 0, 10.0)
+    f.apply(0, heartbeat(0, 20.0, -1), 20.0)
+    assert e.claimer == -1 and 7 in f.agent.know.objects.open_targets()
+
+
+def test_a_heartbeat_naming_the_target_keeps_the_claim_and_an_older_one_changes_nothing():
+    f = receiver()
+    e = claimed_by(f, 0, 10.0)
+    f.apply(0, heartbeat(0, 20.0, 7), 20.0)
+    assert e.claimer == 0
+    f.apply(0, heartbeat(0, 5.0, -1), 21.0)   # sent before the claim, delivered late
+    assert e.claimer == 0
+
+
+def test_a_heartbeat_restores_a_lost_claim_but_not_over_another_robots():
+    f = receiver()
+    objs = f.agent.know.objects
+    e = objs.merge(Entity(7, "red", 2.0, 3.0, 0.1, 0.0, 0.3, Status.UNASSIGNED, -1, 1.0))
+    f.apply(0, heartbeat(0, 20.0, 7), 20.0)
+    assert e.status == Status.CLAIMED and e.claimer == 0
+    other = claimed_by(f, 2, 10.0, eid=9)
+    f.apply(0, heartbeat(0, 21.0, 9), 21.0)
+    assert other.claimer == 2
+
+
+def test_a_heartbeat_naming_an_unknown_target_changes_nothing():
+    f = receiver()
+    e = claimed_by(f, 0, 10.0)
+    f.apply(0, heartbeat(0, 20.0, 12345), 20.0)
+    assert e.claimer == 0

@@ -4,10 +4,14 @@ SemanticTalker (the paper's method): object entities on E1 (new), E2 (moved), E3
 claims and statuses at once; the structural layer on E4: the bird's-eye edge mask of what the
 robot saw since its last structural update plus the anchors in voxels it never sent. E4's
 d(E_t, E_sent) is the fraction of the mask's cells that are set now and were never sent; it
-fires above comms.delta_e. A heartbeat goes out when nothing else did for heartbeat_s.
+fires above comms.delta_e.
 
 RawTalker (the baseline): the latest RGB-D frame every raw_period_steps, first in first out;
-statuses and claims wait in the same queue. No events, no priority."""
+statuses and claims wait in the same queue. No events, no priority.
+
+Both send a heartbeat every heartbeat_s (the semantic talker also when its intent changes): it
+names the sender's current target, which makes claims soft state (see Fusion._claims_of), so a
+lost claim or release cannot hold a target forever."""
 from __future__ import annotations
 
 import math
@@ -34,6 +38,22 @@ def header(agent, radio: Radio, t: float) -> Header:
     return Header(agent.id, radio.next_seq(agent.id), t, x, y, th, agent.pose_cov())
 
 
+class HeartbeatClock:
+    """A heartbeat at least every period_s: I am alive, here, after this target."""
+
+    def __init__(self, period_s: float):
+        self.period_s = period_s
+        self.last_t = -math.inf
+
+    def due(self, t: float) -> bool:
+        return t - self.last_t >= self.period_s - 1e-9
+
+    def send(self, agent, radio: Radio, t: float) -> None:
+        target = agent.target if agent.target is not None else -1
+        radio.post(agent.id, Heartbeat(header(agent, radio, t), agent.busy(), target, agent.goal), "HB")
+        self.last_t = t
+
+
 def status_message(agent, radio: Radio, eid: int, t: float) -> StatusChange:
     e = agent.know.objects.get(eid)
     return StatusChange(header(agent, radio, t), e.id, e.status, e.claimer, t, e.x, e.y, e.z, e.label,
@@ -56,6 +76,7 @@ class SemanticTalker:
         self._tag = 0
         self._seen_drops = 0
         self.last_post_t = -math.inf
+        self.heartbeat = HeartbeatClock(cfg.comms.heartbeat_s)
         self.last_intent = None     # (busy, goal) last told to the team
         self.xy_bits, self.z_bits, self.conf_bits = anchor_layout(p.anchor_bits)
 
@@ -108,9 +129,8 @@ class SemanticTalker:
             posted = True
         if posted:
             self.last_post_t = t
-        if self._intent_changed() or (not posted and t - self.last_post_t >= self.cfg.comms.heartbeat_s - 1e-9):
-            radio.post(a.id, Heartbeat(header(a, radio, t), a.busy(), a.target if a.target is not None else -1,
-                                       a.goal), "HB")
+        if self._intent_changed() or self.heartbeat.due(t):
+            self.heartbeat.send(a, radio, t)
             self.last_intent = (a.busy(), a.goal)
             self.last_post_t = t
 
@@ -180,6 +200,7 @@ class RawTalker:
         self.size = (cc.raw_width, cc.raw_height)
         self.K = K.scaled(cc.raw_width, cc.raw_height)
         self.latest = None
+        self.heartbeat = HeartbeatClock(cc.heartbeat_s)
 
     def on_frame(self, rgb: np.ndarray, depth: np.ndarray) -> None:
         self.latest = (rgb, depth)
@@ -195,6 +216,8 @@ class RawTalker:
         for eid in a.take_status_news():
             radio.post(a.id, status_message(a, radio, eid, t), "status")
         a.take_touched()
+        if self.heartbeat.due(t):
+            self.heartbeat.send(a, radio, t)
         if self.latest is None or step % self.cfg.comms.raw_period_steps:
             return
         rgb, depth = self.latest

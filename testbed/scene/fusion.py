@@ -11,7 +11,7 @@ from testbed.comms.messages import Heartbeat, RawPayload, SemanticUpdate, Status
 from testbed.perception.mapping import OBSTACLE_TOP_Z, FLOOR_Z, ColumnRays
 from testbed.sensing import agent_in_depot
 from testbed.sensors.camera_model import Intrinsics
-from testbed.types import Entity
+from testbed.types import Entity, Status
 
 EDGE_FREE_RANGE_M = 6.0
 
@@ -52,12 +52,31 @@ class Fusion:
         if isinstance(msg, Heartbeat):
             mate.busy = msg.busy
             mate.goal = tuple(self._xy(sender, msg.goal)[0]) if msg.goal is not None else None
+            self._claims_of(sender, msg.target, h.stamp)
         elif isinstance(msg, StatusChange):
             self._status(msg)
         elif isinstance(msg, SemanticUpdate):
             self._semantic(msg)
         elif isinstance(msg, RawPayload):
             self._raw(msg, t)
+
+    def _claims_of(self, sender: int, target: int, stamp: float) -> None:
+        """Claims are soft state: each heartbeat names what its sender is after now. A claim
+        in its name on anything else, older than the heartbeat, is released (the release was
+        lost, or never sent); an open target it names becomes its claim (the claim was lost).
+        Both messages are one-shot, and a lost one would otherwise hold a target forever: the
+        claim only lapses when its holder goes silent. A target id I do not know changes
+        nothing (it may be a merge I have not heard of)."""
+        objs = self.agent.know.objects
+        named = objs.get(target) if target >= 0 else None
+        if target >= 0 and named is None:
+            return
+        for e in list(objs.entities.values()):
+            if e.claimer == sender and e is not named and e.status < Status.DELIVERED and e.stamp < stamp:
+                objs.release(e, stamp)
+        if named is not None and named.claimer < 0 and named.status < Status.DELIVERED \
+                and named.id not in objs.gone:
+            objs.set_status(named, max(Status.CLAIMED, named.status), sender, stamp)
 
     def _status(self, m: StatusChange) -> None:
         objs = self.agent.know.objects
