@@ -381,10 +381,14 @@ class Episode:
     def _faults(self, step: int, t: float) -> None:
         """Fault injection from config: a robot dies (stops, drops its load, falls silent)."""
         f = self.cfg.faults
-        if step == f.kill_step and 0 <= f.kill_robot < len(self.agents):
-            a = self.agents[f.kill_robot]
+        if f.kill_step < 0 or not 0 <= f.kill_robot < len(self.agents):
+            return
+        a = self.agents[f.kill_robot]
+        due = step == f.kill_step or (f.kill_holding and step > f.kill_step)
+        if a.alive and due and (not f.kill_holding or a.target is not None):
+            held = a.state   # "fetch" (a claim) or "carry" (a load) when kill_holding
             a.alive, a.state = False, "dead"
-            a.events.append("killed")
+            a.events.append(f"killed:{held}:{a.target if a.target is not None else -1}")
             self.robots[f.kill_robot].stop()
             self.carry.drop(f.kill_robot)
 

@@ -20,3 +20,14 @@ def test_dead_robot_claims_lapse_and_every_target_is_delivered_once():
 def test_semantic_team_survives_a_blackout():
     r = run("semantic", 1, "faults.blackout_start=10", "faults.blackout_end=40")
     assert r.metrics["completed"]
+
+
+def test_kill_holding_waits_for_a_claim_and_the_team_still_delivers_everything():
+    r = run("semantic", 0, "faults.kill_robot=0", "faults.kill_step=1", "faults.kill_holding=true", steps=300)
+    ev = [e for es in r.trace.columns["events"] for e in str(es).split(";") if e.startswith("killed")]
+    assert len(ev) == 1
+    _, held, target = ev[0].split(":")
+    assert held in ("fetch", "carry") and int(target) >= 0
+    m = r.metrics
+    assert m["completed"] and m["targets_delivered"] == m["targets_total"]
+    assert all(s > 0 for s in m["delivery_step"])

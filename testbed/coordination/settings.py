@@ -19,5 +19,6 @@ class CoordinationConfig(Section):
 class FaultsConfig(Section):
     kill_robot: int = Field(-1, ge=-1, description="robot index to kill, -1 none")
     kill_step: int = Field(-1, ge=-1)
+    kill_holding: bool = Field(False, description="kill at the first step from kill_step on at which the robot holds a claim or a load")
     blackout_start: int = Field(-1, ge=-1)
     blackout_end: int = Field(-1, ge=-1)
