@@ -4,7 +4,12 @@ obstacle, or up to the farthest floor seen when the column holds no obstacle.
 
 Free space is marked only out to `free_range` (the range at which a target on that floor
 would be detected): floor seen farther away, down a long aisle, is not searched, and marking it
-free would take its frontier away while a target there is still unseen."""
+free would take its frontier away while a target there is still unseen.
+
+Heights are measured from the floor plane seen in the image (`floor_tilt`), not from a level
+camera: the base rests on one caster and pitches 1-2 degrees, and with a level model the floor
+rises 0.03 m per metre of range, so a stationary robot saw a wall of floor 4-5 m ahead of it.
+(One did, facing the depot with its load, and never found a path there again.)"""
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -14,8 +19,29 @@ import numpy as np
 from testbed.sensors.camera_model import Intrinsics, pixel_grid
 
 FLOOR_Z = 0.06        # points below this height are floor ...
-FLOOR_SLOPE = 0.015   # ... plus this much per metre of range: the base pitches a little (~0.4 deg)
+FLOOR_SLOPE = 0.015   # ... plus this much per metre of range (depth noise, what the tilt fit misses)
 OBSTACLE_TOP_Z = 1.8  # points above this height cannot block the robot
+TILT_FIT_RANGE_M = 4.0   # floor plane: fitted to low points this close ...
+TILT_FIT_BAND_M = 0.03   # ... within this of the plane (two trimming rounds)
+TILT_MAX = 0.06          # a fit steeper than this (3.4 degrees) is not the floor: keep level
+TILT_MIN_POINTS = 40
+
+
+def floor_tilt(forward: np.ndarray, lateral: np.ndarray, z: np.ndarray, valid: np.ndarray) -> np.ndarray:
+    """The floor plane z = gx forward + gy lateral + c under a level-camera model, fitted by
+    trimmed least squares to near, low points; zeros when there is too little floor to tell."""
+    cand = valid & (z < FLOOR_Z + 0.1) & (forward < TILT_FIT_RANGE_M)
+    coef = np.zeros(3)
+    for _ in range(3):
+        if cand.sum() < TILT_MIN_POINTS:
+            return np.zeros(3)
+        A = np.column_stack([forward[cand], lateral[cand], np.ones(int(cand.sum()))])
+        coef, *_ = np.linalg.lstsq(A, z[cand], rcond=None)
+        resid = z - (coef[0] * forward + coef[1] * lateral + coef[2])
+        cand &= np.abs(resid) < TILT_FIT_BAND_M
+    if np.hypot(coef[0], coef[1]) > TILT_MAX or abs(coef[2]) > 0.1:
+        return np.zeros(3)
+    return coef
 
 
 @dataclass
@@ -44,7 +70,10 @@ class ColumnRays:
     def rays(self, depth: np.ndarray, pose: tuple[float, float, float]) -> Rays:
         d = depth[:, self.cols]
         valid = np.isfinite(d) & (d > 0)
-        z_robot = self.cam_z - self.yn * np.where(valid, d, 0.0)      # height of each pixel's point
+        dv = np.where(valid, d, 0.0)
+        z_level = self.cam_z - self.yn * dv                   # height of each pixel's point, level camera
+        gx, gy, c = floor_tilt(dv, -self.xn * dv, z_level, valid)
+        z_robot = z_level - (gx * dv - gy * self.xn * dv + c)   # height above the floor seen
         horiz = np.where(valid, d * np.sqrt(1.0 + self.xn ** 2), np.nan)  # horizontal range
         if self.self_radius > 0:
             valid &= np.hypot(self.cam_x + d, self.xn * d) > self.self_radius
