@@ -95,6 +95,8 @@ class WorldConfig(Section):
     size: tuple[float, float] = Field((30.0, 20.0), description="boundary x, y [m], origin at a corner")
     wall_height: float = Field(2.5, gt=0)
     depot: tuple[float, float, float, float] = Field((0.5, 0.5, 3.5, 3.5), description="xmin, ymin, xmax, ymax")
+    depot_clearance_m: float = Field(
+        1.0, ge=0, description="targets lie at least this far from the depot; a box seen nearer is a delivered one")
     shelves: ShelfRows = ShelfRows()
     boxes: list[Box] = []
     pillars: int = Field(6, ge=0, description="random pillars placed by seed")
@@ -115,6 +117,9 @@ class WorldConfig(Section):
         for x, y in self.targets.fixed:
             if not (0 < x < w and 0 < y < h):
                 raise ValueError(f"target at ({x}, {y}) lies outside the boundary")
+            if x0 - self.depot_clearance_m < x < x1 + self.depot_clearance_m and \
+                    y0 - self.depot_clearance_m < y < y1 + self.depot_clearance_m:
+                raise ValueError(f"target at ({x}, {y}) lies within depot_clearance_m of the depot")
         for s in self.starts:
             if not (0 < s.x < w and 0 < s.y < h):
                 raise ValueError(f"start pose ({s.x}, {s.y}) lies outside the boundary")

@@ -111,7 +111,7 @@ class RealisticSensing:
         with prof.stage("detection"):
             dets, targets = self.detector.detect(rgb, depth, self.K, pose, self.robot.cam_x, self.robot.cam_z,
                                                  target_size=self.cfg.world.targets.size, label=label)
-        dets = [d for d in dets if not agent_in_depot(agent, d.xyz)]
+        dets = [d for d in dets if not_a_target_place(agent, d.xyz) is None]
         return Seen(rgb, depth, dets, targets, team | self._teammate_pixels(depth, pose, agent))
 
     def _teammate_pixels(self, depth, pose, agent) -> np.ndarray:
@@ -142,7 +142,21 @@ class RealisticSensing:
         return {k: float(ate_rmse(xy[:, 0:2], xy[:, 2 * i:2 * i + 2])) for i, k in enumerate(TRACKS) if i}
 
 
-def agent_in_depot(agent, xyz) -> bool:
-    """Boxes already in the depot are delivered: not targets to fetch."""
+DETECTION_SLACK_M = 0.2   # a target at the depot clearance may be seen this much nearer
+OUTSIDE_MARGIN_M = 0.5    # a box seen this far beyond the walls is a ghost of pose error
+
+
+def not_a_target_place(agent, xyz) -> str | None:
+    """Why a box seen here cannot be a target to fetch, or None. Near the depot it is a
+    delivered box (the layout keeps targets world.depot_clearance_m away); beyond the walls it
+    is a box seen from a drifted pose, typically a delivered one seen while turning in the
+    depot. Without this, realistic robots logged 6 ghost targets each and drove to look."""
+    w = agent.cfg.world
+    m = max(w.depot_clearance_m - DETECTION_SLACK_M, 0.3)
     x0, y0, x1, y1 = agent.depot
-    return x0 - 0.3 <= xyz[0] <= x1 + 0.3 and y0 - 0.3 <= xyz[1] <= y1 + 0.3
+    if x0 - m <= xyz[0] <= x1 + m and y0 - m <= xyz[1] <= y1 + m:
+        return "depot"
+    if not (-OUTSIDE_MARGIN_M <= xyz[0] <= w.size[0] + OUTSIDE_MARGIN_M
+            and -OUTSIDE_MARGIN_M <= xyz[1] <= w.size[1] + OUTSIDE_MARGIN_M):
+        return "outside"
+    return None

@@ -9,7 +9,7 @@ import numpy as np
 from testbed.agent import Teammate
 from testbed.comms.messages import Heartbeat, RawPayload, SemanticUpdate, StatusChange
 from testbed.perception.mapping import OBSTACLE_TOP_Z, FLOOR_Z, ColumnRays
-from testbed.sensing import agent_in_depot
+from testbed.sensing import not_a_target_place
 from testbed.sensors.camera_model import Intrinsics
 from testbed.types import Entity, Status
 
@@ -134,5 +134,5 @@ class Fusion:
             K = Intrinsics(m.rgb.shape[1], m.rgb.shape[0], m.fx, m.fy, m.cx, m.cy)
             dets, _ = self.detector.detect(m.rgb, depth, K, pose, self.raw_rays.cam_x, self.raw_rays.cam_z)
             for d in dets:
-                if not agent_in_depot(self.agent, d.xyz):   # delivered boxes are not targets
+                if not_a_target_place(self.agent, d.xyz) is None:   # e.g. delivered boxes
                     self.agent.know.objects.observe(d.label, d.xyz, d.sigma, m.header.stamp)

@@ -109,7 +109,7 @@ def generate(cfg: WorldConfig, n_robots: int, rng: np.random.Generator) -> Layou
                 x = rng.uniform(max(rx0, 0.6), min(rx1, w - 0.6))
                 y = rng.uniform(max(ry0, 0.6), min(ry1, h - 0.6))
                 if (_clear(x, y, rects + placed, t.clearance + t.size / 2)
-                        and _clear(x, y, keep_out, 1.0)):
+                        and _clear(x, y, keep_out, cfg.depot_clearance_m)):
                     targets.append((float(x), float(y), labels[i % len(labels)]))
                     placed.append((x - 0.5, y - 0.5, x + 0.5, y + 0.5))
                     break
