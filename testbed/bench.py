@@ -4,6 +4,7 @@ pipeline's time per robot camera frame as a multiple of rendering that frame."""
 from __future__ import annotations
 
 import math
+import os
 import resource
 import sys
 import time
@@ -104,7 +105,8 @@ def run_perception_bench(world: str = "warehouse", robots: int = 6, poses: int =
     once for all robots' images of a pose set ("batched", per image): edges run as one torch
     batch, the other stages have no batched form, so theirs is the loop over the robots.
     Every figure is over repeats x poses (x robots, single) timings, after one warm-up call.
-    Torch uses run.threads threads, as in an episode."""
+    Torch uses run.threads threads, as in an episode (EdgeDetector splits a batch across
+    them). The 1-minute load average at start and end is recorded: the cores may be shared."""
     import cv2
 
     from testbed.sim.quiet import quiet_stdout
@@ -114,6 +116,7 @@ def run_perception_bench(world: str = "warehouse", robots: int = 6, poses: int =
         from testbed.perception.pidinet import EdgeDetector
     cfg = config.load(world, overrides=["perception.mode=realistic", *overrides], mode="semantic",
                       robots=robots, seed=seed)
+    load_start = os.getloadavg()[0]
     with quiet_stdout():
         ep = Episode(cfg)
     try:
@@ -178,7 +181,8 @@ def run_perception_bench(world: str = "warehouse", robots: int = 6, poses: int =
     return {
         "scenario": {"world": world, "robots": robots, "poses": poses, "repeats": repeats, "seed": seed,
                      "camera": f"{K.width}x{K.height}", "edge_input": f"{edge_size}x{edge_size}",
-                     "edge_model": cfg.perception.edge_model, "torch_threads": cfg.run.threads},
+                     "edge_model": cfg.perception.edge_model, "torch_threads": cfg.run.threads,
+                     "load_average": [load_start, os.getloadavg()[0]], "cpus": os.cpu_count()},
         "stages": {name: {k: _stats(v) for k, v in t.items()} for name, t in times.items()},
     }
 
@@ -192,6 +196,8 @@ def format_perception_bench(r: dict) -> str:
 
     lines = [f"perception cost per image: {s['world']}, {n} robots x {s['poses']} pose sets, {s['repeats']} repeats, "
              f"camera {s['camera']}, PiDiNet {s['edge_model']} (converted), torch threads {s['torch_threads']}",
+             f"load average {s['load_average'][0]:.1f} at start, {s['load_average'][1]:.1f} at end, "
+             f"on {s['cpus']} CPUs (other processes slow every figure)",
              f"{'stage':<18}{'single: median ms (min-max)':<28}batched x{n}: median ms per image (min-max)"]
     for name, st in r["stages"].items():
         lines.append(f"{name:<18}{cell(st['single'])}  {cell(st['batched'])}".rstrip())

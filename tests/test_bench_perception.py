@@ -22,6 +22,7 @@ def test_bench_perception_table_and_json(tmp_path):
     s = res["scenario"]
     assert (s["world"], s["robots"], s["poses"], s["repeats"]) == ("small", 2, 1, 2)
     assert s["camera"] == "128x96" and s["edge_input"] == "256x256" and s["torch_threads"] >= 1
+    assert len(s["load_average"]) == 2 and "load average" in r.stdout
     assert list(res["stages"]) == STAGES
     for st in res["stages"].values():
         assert st["single"]["samples"] == 2 * 1 * 2 and st["batched"]["samples"] == 2 * 1

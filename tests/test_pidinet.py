@@ -12,6 +12,7 @@ from testbed.perception.pidinet import (
     MissingWeightsError,
     PDConv,
     build_pidinet,
+    fused_edges,
     load_official,
     pidinet_loss,
 )
@@ -106,6 +107,43 @@ def test_converted_model_matches(variant):
 def test_parameter_counts(variant, count):
     assert sum(p.numel() for p in build_pidinet(variant).parameters()) == count
 
+
+
+@pytest.mark.parametrize("onednn", [True, False])
+@pytest.mark.parametrize("variant", sorted(pidinet.VARIANTS))
+def test_fast_path_matches_forward(variant, onednn, monkeypatch):
+    """fused_edges (oneDNN post-ops, in-place sums, the attention folded into the head) gives
+    the unconverted model's fused output, in either memory format, with or without oneDNN."""
+    if onednn and not pidinet.ONEDNN:
+        pytest.skip("torch built without oneDNN")
+    monkeypatch.setattr(pidinet, "ONEDNN", onednn)
+    torch.manual_seed(5)
+    model = build_pidinet(variant).eval()
+    x = torch.randn(2, 3, 64, 48)
+    with torch.inference_mode():
+        expected = model(x)[-1]
+        for fmt in (torch.contiguous_format, torch.channels_last):
+            plain = model.convert().to(memory_format=fmt)
+            got = fused_edges(plain, x.contiguous(memory_format=fmt))
+            assert got.shape == (2, 1, 64, 48)
+            torch.testing.assert_close(got, expected, atol=1e-5, rtol=0)
+        torch.testing.assert_close(model(x)[-1], expected, atol=0, rtol=0)  # input left as it was
+        with pytest.raises(ValueError, match="convert"):
+            fused_edges(model, x)
+
+
+@pytest.mark.parametrize("threads", [1, 2, 3])
+def test_edge_detector_chunks_and_workers_agree(threads, monkeypatch):
+    """Images split into passes (CHUNK_PIXELS) and across worker threads give the same maps."""
+    monkeypatch.setattr(pidinet, "CHUNK_PIXELS", 2 * 24 * 20)   # two images per pass
+    torch.manual_seed(6)
+    model = build_pidinet("tiny").eval()
+    rgb = np.random.default_rng(1).integers(0, 256, (5, 24, 20, 3), dtype=np.uint8)
+    edges = EdgeDetector("tiny", weights=model.state_dict(), threads=threads).predict(rgb)
+    assert torch.get_num_threads() == threads   # the workers' single thread did not leak out
+    whole = EdgeDetector("tiny", weights=model.state_dict(), threads=1)
+    monkeypatch.setattr(pidinet, "CHUNK_PIXELS", 10 ** 9)        # the whole batch at once
+    np.testing.assert_allclose(edges, whole.predict(rgb), atol=1e-6)
 
 def _step_image(size=64):
     img = np.full((1, size, size, 3), 40, np.uint8)

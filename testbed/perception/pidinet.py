@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import copy
 from collections.abc import Mapping
+from concurrent.futures import ThreadPoolExecutor
 from importlib.resources import as_file, files
 from os import PathLike
 
@@ -212,6 +213,94 @@ class PiDiNet(nn.Module):
         return plain
 
 
+# ---------------------------------------------------------------- fast inference path
+# The converted model's fused output, computed with fewer passes over memory (stage 1 runs at full
+# resolution with 20 channels and is memory-bound): oneDNN convolutions with the ReLU, sigmoid or
+# residual add as a post-op, the CDCM's four dilated convs accumulated into one tensor, and only the
+# fused map's sigmoid. Same arithmetic as forward() up to float rounding (about 1e-7); 0.88x the
+# time of forward() per 256 x 256 image on one thread (the other savings are in EdgeDetector).
+
+def _onednn_available() -> bool:
+    try:
+        return torch.backends.mkldnn.is_available() and bool(torch.ops.mkldnn._convolution_pointwise)
+    except (AttributeError, RuntimeError):
+        return False
+
+
+ONEDNN = _onednn_available()
+
+
+def _conv(conv: nn.Conv2d, x: torch.Tensor, post: str = "none") -> torch.Tensor:
+    """conv(x), then "relu", "sigmoid" or nothing ("none"), as one oneDNN call where available."""
+    if ONEDNN:
+        return torch.ops.mkldnn._convolution_pointwise(
+            x, conv.weight, conv.bias, conv.padding, conv.stride, conv.dilation, conv.groups, post, [], "")
+    y = conv(x)
+    if post == "relu":
+        return F.relu(y, inplace=True)
+    return torch.sigmoid_(y) if post == "sigmoid" else y
+
+
+def _conv_add_(acc: torch.Tensor, conv: nn.Conv2d, x: torch.Tensor) -> torch.Tensor:
+    """acc += conv(x), in place: oneDNN writes the sum straight into acc."""
+    if ONEDNN:
+        return torch.ops.mkldnn._convolution_pointwise_.binary(
+            acc, x, conv.weight, conv.bias, conv.padding, conv.stride, conv.dilation, conv.groups,
+            "add", None, None, [], "")
+    return acc.add_(conv(x))
+
+
+def _block_fast(b: Block, x: torch.Tensor) -> torch.Tensor:
+    """Block.forward; overwrites x (the caller's activations) unless it downsamples."""
+    if b.downsample:
+        x = b.pool(x)
+        residual = _conv(b.shortcut, x)
+    else:
+        residual = x
+    return _conv_add_(residual, b.conv2, _conv(b.conv1, x, "relu"))
+
+
+def _cdcm_fast(c: CDCM, x: torch.Tensor) -> torch.Tensor:
+    y = _conv(c.conv1, F.relu(x))
+    acc = _conv(c.conv2_1, y)
+    for i in range(2, len(CDCM_DILATIONS) + 1):
+        _conv_add_(acc, getattr(c, f"conv2_{i}"), y)
+    return acc
+
+
+def _side_fast(net: PiDiNet, i: int, f: torch.Tensor) -> torch.Tensor:
+    """Side logits of stage features f: CDCM, then the 1x1 head of the attention-weighted map.
+    The attention is one value per pixel, so head(f * a) = a * (w . f) + b: the 8-channel
+    product f * a is never formed."""
+    if net.dilations is not None:
+        f = _cdcm_fast(net.dilations[i], f)
+    head = net.conv_reduces[i].conv
+    if net.attentions is None:
+        return _conv(head, f)
+    a = net.attentions[i]
+    att = _conv(a.conv2, _conv(a.conv1, F.relu(f)), "sigmoid")
+    return torch.addcmul(head.bias.view(1, -1, 1, 1), F.conv2d(f, head.weight), att)
+
+
+def fused_edges(net: PiDiNet, x: torch.Tensor) -> torch.Tensor:
+    """forward(x)[-1] of a converted model (no PDConv): the fused edge probability (N,1,H,W);
+    fastest with model and x in channels_last. Overwrites its intermediate activations in place,
+    so call it under torch.inference_mode() or torch.no_grad()."""
+    if isinstance(net.init_block, PDConv):
+        raise ValueError("fused_edges needs a converted model: call convert() first")
+    size = x.shape[-2:]
+    x = _conv(net.init_block, x)
+    sides = []
+    for i, names in enumerate(net.stage_names):
+        for name in names:
+            x = _block_fast(getattr(net, name), x)
+        e = _side_fast(net, i, x)
+        # stage 1 is already at full size; interpolating it would be a copy
+        sides.append(e if e.shape[-2:] == size else
+                     F.interpolate(e, size, mode="bilinear", align_corners=False))
+    return _conv(net.classifier, torch.cat(sides, 1), "sigmoid")
+
+
 def build_pidinet(variant: str) -> PiDiNet:
     """The paper's models: "tiny", "small", "full" (CSAM + CDCM) and their "-l" versions
     without CSAM and CDCM."""
@@ -310,11 +399,32 @@ def _use_torch_threads(n: int) -> None:
         torch.set_num_threads(n)
 
 
+def _keep_activation_pages() -> None:
+    """Free one 31 MiB block, so that glibc serves blocks up to that size from its heap and keeps
+    up to 62 MiB of it free: glibc sets its mmap threshold to the largest block freed so far (at
+    most 32 MiB) and its trim threshold to twice that. Before, each pass got the 5 MiB activations
+    of a 256 x 256 image as fresh pages and page-faulted them in (0 vs 2,500-4,000 faults per
+    image, 20% of the time); glibc reaches the same state by itself once anything frees a block
+    that large."""
+    del_me = torch.empty(31 << 20, dtype=torch.uint8)
+    del del_me
+
+
+# Images per forward pass are chosen so a pass holds about this many pixels (one 256 x 256 image):
+# a batch of six 256 x 256 images has 31 MB per 20-channel activation, which misses the caches;
+# one image at a time took 0.8x the time of six at once.
+CHUNK_PIXELS = 256 * 256
+
+
 class EdgeDetector:
-    """Batched CPU edge detection with a converted (plain-conv) PiDiNet.
+    """Batched CPU edge detection with a converted (plain-conv) PiDiNet and `fused_edges`.
 
     weights: None (the shipped testbed/data weights for `variant`), a path, or a state_dict.
-    threads: torch's process-wide thread count, set on each predict (and kept) if it differs.
+    threads: with 1, torch's process-wide thread count is set to 1 (and kept). With more, a
+    batch is split across `threads` worker threads, one torch thread each (images are
+    independent, so no thread waits on another; torch's own intra-op threads spin at every
+    layer and slowed to 3x on cores shared with other processes); a single image uses
+    `threads` intra-op threads.
     """
 
     def __init__(self, variant: str = "tiny", weights: StateSource | None = None,
@@ -324,19 +434,38 @@ class EdgeDetector:
         model.load_state_dict(state, strict=True)
         self.model = model.convert().eval().to(memory_format=torch.channels_last)
         self.threads = threads
+        self._pool: ThreadPoolExecutor | None = None
+        _keep_activation_pages()
         std = torch.tensor(IMAGENET_STD).view(1, 3, 1, 1)
         # ImageNet normalisation of uint8 input as one multiply-add: x * scale - offset.
         self._scale = 1.0 / (255.0 * std)
         self._offset = torch.tensor(IMAGENET_MEAN).view(1, 3, 1, 1) / std
 
-    @torch.inference_mode()
     def predict(self, rgb_batch: np.ndarray) -> np.ndarray:
         """uint8 RGB images (N,H,W,3) -> fused edge probabilities, float32 (N,H,W)."""
         rgb = np.asarray(rgb_batch)
         if rgb.dtype != np.uint8 or rgb.ndim != 4 or rgb.shape[-1] != 3:
             raise ValueError(f"expected uint8 (N,H,W,3), got {rgb.dtype} {rgb.shape}")
-        # NHWC memory viewed as NCHW is already channels_last.
-        x = torch.from_numpy(rgb).permute(0, 3, 1, 2).float() * self._scale - self._offset
+        out = np.empty(rgb.shape[:3], np.float32)
         _use_torch_threads(self.threads)
-        fused = self.model(x)[-1]
-        return fused[:, 0].contiguous().numpy()
+        workers = min(self.threads, len(rgb))
+        if workers <= 1:
+            self._run(rgb, out)
+            return out
+        if self._pool is None:
+            self._pool = ThreadPoolExecutor(self.threads, thread_name_prefix="edges",
+                                            initializer=torch.set_num_threads, initargs=(1,))
+        parts = np.array_split(np.arange(len(rgb)), workers)
+        for f in [self._pool.submit(self._run, rgb[p[0]:p[-1] + 1], out[p[0]:p[-1] + 1])
+                  for p in parts]:
+            f.result()
+        return out
+
+    def _run(self, rgb: np.ndarray, out: np.ndarray) -> None:
+        """Edge probabilities of `rgb` into `out`, CHUNK_PIXELS at a time, on this thread."""
+        step = max(1, CHUNK_PIXELS // (rgb.shape[1] * rgb.shape[2]))
+        with torch.inference_mode():  # thread-local: entered on each worker
+            for i in range(0, len(rgb), step):
+                # NHWC memory viewed as NCHW is already channels_last.
+                x = torch.from_numpy(rgb[i:i + step]).permute(0, 3, 1, 2).float()
+                out[i:i + step] = fused_edges(self.model, x * self._scale - self._offset)[:, 0].numpy()
