@@ -239,9 +239,9 @@ def test_localizer_without_icp_is_dead_reckoning():
 
 
 def test_manhattan_angle_of_rotated_room():
-    """Walls along axes rotated by -0.2 rad: the dominant direction is -0.2 modulo 90 degrees;
-    a blob of random points has none."""
-    from testbed.estimation.icp import manhattan_angle, surface_normals
+    """Walls along axes rotated by -0.2 rad: the dominant direction is -0.2 modulo 90 degrees,
+    also with a slanted wall beside them (trimmed away); a blob of random points has none."""
+    from testbed.estimation.icp import manhattan_angle, surface_normals, wall_manhattan
 
     rng = np.random.default_rng(0)
     t = rng.uniform(-3, 3, 2000)
@@ -250,17 +250,70 @@ def test_manhattan_angle_of_rotated_room():
     pts = walls @ np.array([[c, s], [-s, c]]) + rng.normal(0, 0.005, walls.shape)
     phi, strength = manhattan_angle(*surface_normals(pts, 0.05, 8))
     assert phi == pytest.approx(-0.2, abs=0.01) and strength > 0.9
+    u = rng.uniform(0, 1.5, 300)
+    slant = np.c_[1.0 + u * np.cos(0.5), -1.0 + u * np.sin(0.5)] + rng.normal(0, 0.005, (300, 2))
+    found = surface_normals(np.concatenate([pts, slant]), 0.05, 8)
+    assert abs(manhattan_angle(*found)[0] + 0.2) > 0.01          # the plain mean is pulled
+    phi, strength, pieces = wall_manhattan(*found)
+    assert phi == pytest.approx(-0.2, abs=0.005) and pieces > 100
     blob = rng.uniform(-3, 3, (2000, 2))
     assert manhattan_angle(*surface_normals(blob, 0.05, 8))[1] < 0.5
 
 
+VIEW = (3.0, 2.0, 0.1)   # a view of the room() with plenty of wall pieces (about 50)
+
+
 def test_heading_measurement_removes_a_heading_error():
-    """The filter believes heading 0.05 in an axis-aligned room it sees from heading 0: the
-    Manhattan heading pulls it back to 0 (and is gated off when turned off)."""
+    """The filter believes its heading is 0.05 rad more than the true one, with a variance
+    that admits it: the Manhattan heading pulls it back (and does nothing when off)."""
     for on in (True, False):
         cfg = EstimationConfig(manhattan_heading=on)
-        loc = Localizer(cfg, pose0=(2.0, 3.0, 0.05), cov0=np.diag([1e-4, 1e-4, 0.003]))
+        loc = Localizer(cfg, pose0=(3.0, 2.0, 0.15), cov0=np.diag([1e-4, 1e-4, 0.003]))
         for _ in range(3):
             loc.odom_tick(np.zeros(3), np.diag([1e-6, 1e-6, 1e-6]))
-            loc.camera_frame(cloud((2.0, 3.0, 0.0)))
-        assert (abs(loc.pose_ekf[2]) < 0.01) == on
+            loc.camera_frame(cloud(VIEW))
+        assert (abs(loc.pose_ekf[2] - VIEW[2]) < 0.01) == on
+
+
+def test_confirmed_heading_error_is_corrected_despite_a_confident_filter():
+    """A 0.25 rad heading error the filter is sure it does not have (a shove): its gate
+    refuses each Manhattan measurement, but manhattan_confirm_frames of them in a row that
+    agree widen its heading variance, and the error is removed."""
+    cfg = EstimationConfig()
+    n = cfg.manhattan_confirm_frames
+    loc = Localizer(cfg, pose0=(3.0, 2.0, VIEW[2] + 0.25), cov0=np.diag([1e-6, 1e-6, 1e-6]))
+    errors = []
+    for _ in range(n + 1):
+        loc.odom_tick(np.zeros(3), np.diag([1e-8, 1e-8, 1e-8]))
+        loc.camera_frame(cloud(VIEW))
+        errors.append(loc.pose_ekf[2] - VIEW[2])
+    assert all(e == pytest.approx(0.25, abs=0.02) for e in errors[:n - 1])
+    assert abs(errors[-1]) < 0.01
+
+
+def _heading_filter(yaw=0.0, var=1e-6):
+    from testbed.estimation.ekf import PoseEKF
+    from testbed.estimation.manhattan import ManhattanHeading
+
+    return PoseEKF((0.0, 0.0, yaw), np.diag([1e-6, 1e-6, var])), ManhattanHeading(EstimationConfig())
+
+
+def test_manhattan_refuses_weak_few_or_inconsistent_frames():
+    """Weak agreement or too few wall pieces: no measurement. Refused frames that disagree
+    with each other never override a confident filter."""
+    ekf, mh = _heading_filter()
+    cfg = mh.cfg
+    assert not mh.update(ekf, (0.01, cfg.manhattan_min_strength - 0.01, 100))
+    assert not mh.update(ekf, (0.01, 0.99, cfg.manhattan_min_pieces - 1))
+    assert mh.update(ekf, (0.01, 0.99, 100))                    # within the gate: taken
+    for k in range(4 * cfg.manhattan_confirm_frames):
+        assert not mh.update(ekf, (0.2 if k % 2 else -0.2, 0.99, 100))
+    assert abs(ekf.pose[2]) < 0.02
+
+
+def test_manhattan_innovation_is_modulo_90_degrees():
+    """Seen from heading 1.6 rad (just past 90 degrees), a wall direction of -0.05 in the robot
+    frame means the heading is pi/2 + 0.05: the correction is 0.02, not a quarter turn."""
+    ekf, mh = _heading_filter(yaw=1.6, var=1e-2)
+    assert mh.update(ekf, (-0.05, 0.99, 100))
+    assert ekf.pose[2] == pytest.approx(math.pi / 2 + 0.05, abs=0.005)

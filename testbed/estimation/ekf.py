@@ -127,6 +127,11 @@ class PoseEKF:
         H[0, 2] = 1.0
         return self._update([yaw], [[var]], lambda x: H, lambda x: x[2:3].copy(), gate=HEADING_GATE_CHI2)
 
+    def inflate_heading(self, var: float) -> None:
+        """Add var to the heading's variance: evidence that the heading is off by more than
+        the filter believes (the Manhattan heading's confirmed correction)."""
+        self.kf.P[2, 2] += var
+
     def update_relative(self, z, R) -> bool:
         """Measured pose of the current state in the frame of the clone (e.g. the ICP
         increment since the last frame); False when the gate rejects it."""

@@ -13,7 +13,9 @@ KISS-ICP is LiDAR odometry; on a depth camera it needs help:
   prior;
 - the local map is updated at the pose settled on after these checks, never at a raw
   registration that was then corrected or refused (KISS-ICP's register_frame() is spelled
-  out in IcpFrontEnd.register for that).
+  out in IcpFrontEnd.register for that);
+- the same horizontal normals give each frame's Manhattan direction, from which the Localizer
+  takes an absolute heading measurement modulo 90 degrees (estimation/manhattan.py).
 
 Why the Localizer uses the *absolute* ICP pose (the default): KISS-ICP registers each frame
 against a local map, so its errors are tied to that map and do not add up frame by frame. Its
@@ -34,6 +36,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from testbed.estimation.ekf import PoseEKF, relative_pose
+from testbed.estimation.manhattan import ManhattanHeading, manhattan_angle, wall_manhattan  # noqa: F401
 from testbed.estimation.settings import EstimationConfig
 from testbed.sensors.camera_model import se2_matrix
 from testbed.sensors.odometry import compose, wrap_angle
@@ -81,27 +84,6 @@ def normal_scatter(points_xy: np.ndarray, voxel: float, k: int) -> np.ndarray | 
 def _scatter(normals, linearity) -> np.ndarray:
     M = np.einsum("n,ni,nj->ij", linearity, normals, normals)
     return M / max(linearity.sum(), 1e-12)
-
-
-def frame_manhattan(points_xy: np.ndarray) -> tuple[float, float] | None:
-    """manhattan_angle of a cloud, from fine, small neighbourhoods (5 cm voxels, 5 points) that
-    lie on one straight wall (linearity above 0.9): coarser ones straddle corners and tilt."""
-    found = surface_normals(points_xy, 0.05, 5)
-    if found is None:
-        return None
-    normals, linearity = found
-    return manhattan_angle(normals, (linearity > 0.9).astype(float))
-
-
-def manhattan_angle(normals, linearity) -> tuple[float, float]:
-    """Dominant surface direction modulo 90 degrees, in the cloud's frame: (phi, strength).
-    phi in [-pi/4, pi/4) is the angle of the walls' normals folded onto one quadrant (the
-    circular mean of 4 x the normal angles, over 4); strength in [0, 1] is how well the
-    normals agree on it (1: every wall is parallel or perpendicular to the others)."""
-    a = 4.0 * np.arctan2(normals[:, 1], normals[:, 0])
-    w = linearity / max(linearity.sum(), 1e-12)
-    c, s = float(w @ np.cos(a)), float(w @ np.sin(a))
-    return math.atan2(s, c) / 4.0, math.hypot(c, s)
 
 
 def level_on_floor(p: np.ndarray, band: float = 0.03, max_tilt: float = 0.05,
@@ -155,7 +137,7 @@ class IcpResult:
     cov_delta: np.ndarray | None = None  # 3x3 of delta (icp_rel_sigma_*), same shaping
     n_points: int = 0
     ratio: float = float("nan")          # min/max eigenvalue of the normal scatter
-    manhattan: tuple[float, float] | None = None  # (phi, strength) of manhattan_angle, robot frame
+    manhattan: tuple[float, float, int] | None = None  # (phi, strength, pieces), robot frame
 
 
 class IcpFrontEnd:
@@ -224,7 +206,9 @@ class IcpFrontEnd:
         found = surface_normals(pts[:, :2], cfg.icp_voxel_m, cfg.normal_neighbours)
         if found is None:
             return self._skip(prev_T, guess_T, "too_few_points", n)
-        M, manhattan = _scatter(*found), frame_manhattan(pts[:, :2])
+        # the same normals give the degeneracy test and the Manhattan heading (measured on a
+        # mission: finer, 5 cm neighbourhoods were twice as noisy and used fewer frames)
+        M, manhattan = _scatter(*found), wall_manhattan(*found)
         evals, evecs = np.linalg.eigh(M)
         ratio = float(evals[0] / max(evals[1], 1e-12))
         source, frame_down = icp.voxelize(pts)
@@ -313,6 +297,7 @@ class Localizer:
         bias = cfg.heading_bias_std if cfg.icp_enabled else 0.0
         self.ekf = PoseEKF(pose0, cov0, cfg.gate_chi2, bias, cfg.heading_bias_walk)
         self.icp = IcpFrontEnd(cfg, threads) if cfg.icp_enabled else None
+        self.manhattan = ManhattanHeading(cfg) if cfg.icp_enabled and cfg.manhattan_heading else None
         self.anchor = np.asarray(pose0, float).copy()  # ICP frame = the robot's start estimate
         self.icp_frame = self.anchor.copy()  # where absolute updates place the ICP frame
         self._gated_in_row = 0
@@ -383,30 +368,19 @@ class Localizer:
         return res
 
     def _heading_update(self, res: IcpResult) -> None:
-        """Manhattan-world heading: in a building whose walls and shelves run along the map
-        axes, the dominant wall direction seen in a frame fixes the heading modulo 90 degrees.
-        Taken as an absolute heading measurement, it stops the slow heading drift that ICP's
-        local map cannot (it drifts with the robot), and it is what turns a few degrees of
-        heading error into metres of position error over a mission."""
-        c = self.cfg
-        if not c.manhattan_heading or res.manhattan is None:
+        """Manhattan-world heading (estimation/manhattan.py): the dominant wall direction of a
+        frame is an absolute heading measurement modulo 90 degrees. It stops the heading drift
+        that ICP's local map cannot (the map drifts with the robot), which is what turns a few
+        degrees of heading error into metres of position error over a mission."""
+        if self.manhattan is None or not self.manhattan.update(self.ekf, res.manhattan):
             return
-        phi, strength = res.manhattan
-        if strength < c.manhattan_min_strength:
-            return
-        quarter = math.pi / 2
-        yaw = self.ekf.pose[2]
-        z = quarter * round((yaw + phi) / quarter) - phi   # the axis-aligned heading nearest yaw
-        if abs(wrap_angle(z - yaw)) > c.manhattan_max_correction_rad:
-            return   # too near the 45 degree ambiguity to tell which axis this is
-        if self.ekf.update_heading(float(wrap_angle(z)), c.manhattan_sigma_rad ** 2):
-            self.counters.heading_updates += 1
-            # Turn the ICP frame about the robot so that the ICP track takes the corrected
-            # heading too; otherwise the next absolute ICP update pulls the heading back.
-            icp_pose = self.icp.pose
-            here = compose(self.icp_frame, icp_pose)
-            here[2] = self.ekf.pose[2]
-            self.icp_frame = compose(here, relative_pose(icp_pose, np.zeros(3)))
+        self.counters.heading_updates += 1
+        # Turn the ICP frame about the robot so that the ICP track takes the corrected heading
+        # too; otherwise the next absolute ICP update pulls the heading back.
+        icp_pose = self.icp.pose
+        here = compose(self.icp_frame, icp_pose)
+        here[2] = self.ekf.pose[2]
+        self.icp_frame = compose(here, relative_pose(icp_pose, np.zeros(3)))
 
     def _ekf_update(self, res: IcpResult) -> bool:
         if self.cfg.icp_update == "relative":

@@ -39,17 +39,26 @@ class EstimationConfig(Section):
         0.4, gt=0, description="realistic perception: robots turn at most this much between "
         "camera frames (ICP keeps overlap with its map)")
     manhattan_heading: bool = Field(
-        False, description="take the dominant wall direction of each frame as a heading "
-        "measurement modulo 90 deg (walls and shelves run along the map axes); off by "
-        "default: it helps on the localize route but snaps to the wrong axis once a heading "
-        "error passes 45 deg, which collisions in missions produce")
+        True, description="Manhattan-world prior: take the dominant wall direction of each "
+        "frame as a heading measurement modulo 90 deg (walls, shelves, pillars and pallets "
+        "run along the map axes); see estimation/manhattan.py")
     manhattan_min_strength: float = Field(
-        0.7, ge=0, le=1, description="least agreement of the frame's wall normals on one "
+        0.85, ge=0, le=1, description="least agreement of the frame's wall normals on one "
         "axis pair (resultant length of 4x their angles) for a heading measurement")
+    manhattan_min_pieces: int = Field(
+        40, ge=1, description="least number of straight wall pieces (normal neighbourhoods "
+        "of linearity > 0.9) for a heading measurement: a few, seen obliquely, can agree on "
+        "a wrong direction")
     manhattan_sigma_rad: float = Field(0.02, gt=0, description="std of that heading measurement")
     manhattan_max_correction_rad: float = Field(
-        0.3, gt=0, le=0.785, description="a heading measurement further than this from the "
-        "estimate is not used (beyond it, which axis the walls are becomes a guess)")
+        0.6, gt=0, le=0.785, description="a heading measurement further than this from the "
+        "estimate is not used (near 45 deg, which axis the walls are becomes a guess)")
+    manhattan_confirm_frames: int = Field(
+        4, ge=1, description="this many frames in a row that the filter's gate refused but "
+        "that agree with each other on the axes: the filter's heading is off, and its "
+        "variance is widened to take the correction")
+    manhattan_confirm_tol_rad: float = Field(
+        0.035, gt=0, description="those frames agree when each is within this of their mean")
     icp_planar: bool = Field(True, description="project each ICP pose to SE2 (x, y, yaw)")
     icp_initial_threshold_m: float = Field(0.5, gt=0,
                                            description="KISS-ICP adaptive threshold start")
