@@ -207,10 +207,11 @@ class Agent:
             mate = self.know.teammates.get(e.claimer)
             last = mate.heard if mate is not None else e.stamp
             if t - last > timeout:
-                if e.status == Status.CARRIED and mate is not None:
-                    e.x, e.y = mate.xy
                 self.know.objects.release(e, t)
                 self.events.append(f"lapse:{e.id}")
+                if e.status == Status.CARRIED and mate is not None:
+                    e.x, e.y = mate.xy
+                    self.know.objects.absorb_twin(e)   # it may have been seen there already
 
     def _try_claim(self, t: float) -> None:
         objs = self.know.objects

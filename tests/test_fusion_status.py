@@ -78,3 +78,13 @@ def test_a_heartbeat_naming_an_unknown_target_changes_nothing():
     e = claimed_by(f, 0, 10.0)
     f.apply(0, heartbeat(0, 20.0, 12345), 20.0)
     assert e.claimer == 0
+
+
+def test_a_load_its_holder_no_longer_names_stays_carried():
+    # the holder delivered it and the status was lost: nobody should go and fetch it again
+    f = receiver()
+    e = claimed_by(f, 0, 10.0)
+    f.agent.know.objects.set_status(e, Status.CARRIED, 0, 12.0)
+    f.apply(0, heartbeat(0, 20.0, -1), 20.0)
+    assert e.status == Status.CARRIED and e.claimer == 0
+    assert 7 not in f.agent.know.objects.open_targets()

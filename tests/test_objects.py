@@ -42,3 +42,18 @@ def test_merge_received_duplicate_keeps_lower_id():
     t.merge(theirs)
     assert list(t.entities) == [3] and t.get(mine_id := (5 << 16)) is t.entities[3]
     assert mine_id not in t.entities
+
+
+def test_a_lost_load_is_found_again_on_the_floor():
+    t = ObjectTable(owner=0, gate_m=1.0)
+    load = t.merge(Entity(3 << 16, "green", 5.9, 14.2, 0.1, 0.0, 0.1, Status.CARRIED, 3, 10.0))
+    seen, new = t.observe("green", (5.9, 9.5, 0.1), 0.1, 20.0)   # the box its holder dropped
+    assert new                                                   # a carried load is elsewhere
+    t.set_status(seen, Status.CLAIMED, 2, 21.0)
+    t.release(load, 50.0)                    # the holder went silent: the load lapses ...
+    load.x, load.y = 5.6, 9.4                # ... to where the holder was last heard of
+    kept = t.absorb_twin(load)
+    assert kept is seen and len(t.entities) == 1 and t.get(load.id) is seen
+    assert (kept.x, kept.y) == (5.9, 9.5) and kept.status == Status.CARRIED and kept.claimer == 2
+    again, new = t.observe("green", (5.8, 9.6, 0.1), 0.1, 60.0)  # an unheld load is on the floor
+    assert again is kept and not new

@@ -66,13 +66,14 @@ class Fusion:
         lost, or never sent); an open target it names becomes its claim (the claim was lost).
         Both messages are one-shot, and a lost one would otherwise hold a target forever: the
         claim only lapses when its holder goes silent. A target id I do not know changes
-        nothing (it may be a merge I have not heard of)."""
+        nothing (it may be a merge I have not heard of). A load it no longer names stays
+        carried: a living robot lets go of a load only in the depot, so it was delivered."""
         objs = self.agent.know.objects
         named = objs.get(target) if target >= 0 else None
         if target >= 0 and named is None:
             return
         for e in list(objs.entities.values()):
-            if e.claimer == sender and e is not named and e.status < Status.DELIVERED and e.stamp < stamp:
+            if e.claimer == sender and e is not named and e.status == Status.CLAIMED and e.stamp < stamp:
                 objs.release(e, stamp)
         if named is not None and named.claimer < 0 and named.status < Status.DELIVERED \
                 and named.id not in objs.gone:

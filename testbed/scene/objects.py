@@ -33,8 +33,11 @@ class ObjectTable:
 
     def _nearest(self, label: str, xyz, exclude=()) -> Entity | None:
         best, best_d = None, self.gate
+        # carried entities keep the place they were picked up from, where no other target of
+        # their label lies (targets are placed more than a gate apart): a box seen there is the
+        # same one, dropped or never picked up; delivered ones are in the depot
         for e in self.entities.values():
-            if e.label != label or e.id in exclude or e.status >= Status.CARRIED:
+            if e.label != label or e.id in exclude or e.status >= Status.DELIVERED:
                 continue
             d = float(np.hypot(e.x - xyz[0], e.y - xyz[1]))
             if d <= best_d:
@@ -111,6 +114,25 @@ class ObjectTable:
                 e.claimer, e.stamp = claimer, stamp
                 return True
         return False
+
+    def absorb_twin(self, e: Entity) -> Entity:
+        """A lost load just placed where its holder was last heard of: if that box has been
+        seen again on the floor there (the same label within the gate), the two are one
+        target. The lower id stays; the twin brings what was seen (position) and who goes for
+        it now; the status is the higher of the two, so it never goes back."""
+        twin = self._nearest(e.label, (e.x, e.y, e.z), exclude={e.id})
+        if twin is None:
+            return e
+        keep, drop = (e, twin) if e.id < twin.id else (twin, e)
+        keep.x, keep.y, keep.z, keep.sigma = twin.x, twin.y, twin.z, twin.sigma
+        keep.status, keep.claimer = max(e.status, twin.status), twin.claimer
+        keep.stamp = max(e.stamp, twin.stamp)
+        del self.entities[drop.id]
+        self.alias[drop.id] = keep.id
+        if drop.id in self.gone:
+            self.gone.discard(drop.id)
+            self.gone.add(keep.id)
+        return keep
 
     def release(self, e: Entity, stamp: float) -> None:
         """A lapsed claim (or a load dropped by a dead robot): the status stays, so statuses
