@@ -34,6 +34,8 @@ SKIP_S = 30.0
 TEAMMATE_BLOCK_M = 0.45    # planning: a path this close to a teammate's centre would touch it
 TEAMMATE_SOFT_M = 1.0      # ... and within this much it costs extra
 TEAMMATE_SOFT_COST = 4.0
+MAKE_WAY_M = 2.5           # an idle robot this close to a busy teammate gets out of its way:
+CLEAR_OF_BUSY_M = 3.5      # to the nearest place this far from every busy one, off the depot
 
 
 @dataclass
@@ -288,6 +290,8 @@ class Agent:
             self.goal = goal
             if goal is not None:
                 goal_cell = (int(goal[0] / grid.cell), int(goal[1] / grid.cell))
+            else:
+                goal_cell = self._make_way(grid, cm)
         path = cm.path_to(goal_cell) if goal_cell is not None else None
         if path is None and self.state in ("fetch", "carry"):
             grid.forget()   # the map may hold stale obstacles: loosen it for the next plan
@@ -302,6 +306,26 @@ class Agent:
         else:
             self.unreachable = 0
         self.path = planner.simplify(path) if path is not None else None
+
+    def _make_way(self, grid: OccupancyGrid, cm) -> tuple[int, int] | None:
+        """Where an idle robot should go so that it blocks nobody, or None to stay. Idle
+        robots stayed where exploration ended, often around the last carrier in an aisle: one
+        could not plan past three of them for 250 steps (oracle, 6 robots, seed 2)."""
+        busy = [m.xy for j, m in self.know.teammates.items() if j != self.id and m.busy and not self.silent(m)]
+        if not busy or min(math.dist(b, self.pose[:2]) for b in busy) > MAKE_WAY_M:
+            return None
+        centres = (np.indices((grid.nx, grid.ny)) + 0.5) * grid.cell
+        ok = np.isfinite(cm.dist)
+        for x, y in busy:
+            ok &= np.hypot(centres[0] - x, centres[1] - y) >= CLEAR_OF_BUSY_M
+        x0, y0, x1, y1 = self.depot
+        m = CLEAR_OF_BUSY_M / 2
+        ok &= ~((centres[0] > x0 - m) & (centres[0] < x1 + m) & (centres[1] > y0 - m) & (centres[1] < y1 + m))
+        if not ok.any():
+            return None
+        k = int(np.argmin(np.where(ok, cm.dist, np.inf)))
+        self.events.append("make-way")
+        return tuple(int(v) for v in np.unravel_index(k, ok.shape))
 
     # ------------------------------------------------------------------ control
 
