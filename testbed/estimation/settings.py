@@ -51,8 +51,10 @@ class EstimationConfig(Section):
         "a wrong direction")
     manhattan_sigma_rad: float = Field(0.02, gt=0, description="std of that heading measurement")
     manhattan_max_correction_rad: float = Field(
-        0.6, gt=0, le=0.785, description="a heading measurement further than this from the "
-        "estimate is not used (near 45 deg, which axis the walls are becomes a guess)")
+        0.75, gt=0, le=0.785, description="a heading measurement further than this from the "
+        "estimate is not used (near 45 deg, which axis the walls are becomes a guess); below "
+        "45 deg the nearest axis is the right one, and a teammate's shove in the depot was "
+        "measured to leave a 39 deg error")
     manhattan_confirm_frames: int = Field(
         4, ge=1, description="this many frames in a row that the filter's gate refused but "
         "that agree with each other on the axes: the filter's heading is off, and its "
