@@ -34,6 +34,7 @@ SKIP_S = 30.0
 TEAMMATE_BLOCK_M = 0.45    # planning: a path this close to a teammate's centre would touch it
 TEAMMATE_SOFT_M = 1.0      # ... and within this much it costs extra
 TEAMMATE_SOFT_COST = 4.0
+LOST_LOAD_SLACK_M = 1.0    # a dropped load lies 0.6 m behind its holder, heard of a moment before
 MAKE_WAY_M = 2.5           # an idle robot this close to a busy teammate gets out of its way:
 CLEAR_OF_BUSY_M = 3.5      # to the nearest place this far from every busy one, off the depot
 
@@ -213,7 +214,7 @@ class Agent:
                 self.events.append(f"lapse:{e.id}")
                 if e.status == Status.CARRIED and mate is not None:
                     e.x, e.y = mate.xy
-                    self.know.objects.absorb_twin(e)   # it may have been seen there already
+                    self.know.objects.absorb_twin(e, slack_m=LOST_LOAD_SLACK_M)  # seen there already?
 
     def _try_claim(self, t: float) -> None:
         objs = self.know.objects

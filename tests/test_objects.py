@@ -57,3 +57,11 @@ def test_a_lost_load_is_found_again_on_the_floor():
     assert (kept.x, kept.y) == (5.9, 9.5) and kept.status == Status.CARRIED and kept.claimer == 2
     again, new = t.observe("green", (5.8, 9.6, 0.1), 0.1, 60.0)  # an unheld load is on the floor
     assert again is kept and not new
+
+
+def test_a_lost_load_is_absorbed_within_the_gate_plus_slack():
+    for slack, absorbed in ((0.0, False), (1.0, True)):
+        t = ObjectTable(owner=0, gate_m=1.0)
+        seen, _ = t.observe("green", (5.9, 10.0, 0.1), 0.1, 20.0)
+        load = t.merge(Entity(3 << 16, "green", 5.4, 9.0, 0.1, 0.0, 0.1, Status.CARRIED, -1, 50.0))
+        assert (t.absorb_twin(load, slack_m=slack) is seen) == absorbed   # 1.1 m apart

@@ -7,7 +7,9 @@ from testbed.settings_base import Section
 class CoordinationConfig(Section):
     alpha: float = Field(1.0, ge=0, description="allocation cost weight on distance")
     beta: float = Field(5.0, ge=0, description="allocation cost weight on being busy")
-    claim_timeout_s: float = Field(30.0, gt=0, description="a claim lapses when its holder is silent this long")
+    claim_timeout_s: float = Field(
+        15.0, gt=0, description="a claim lapses when its holder is silent this long (three heartbeats; a "
+        "holder heard again restores its claim, see Fusion._claims_of)")
     grid_cell_m: float = Field(0.2, gt=0)
     inflate_m: float = Field(0.45, ge=0, description="obstacle inflation for planning: the robot reaches 0.29 m from its centre, plus margin")
     frontier_min_cells: int = Field(4, ge=1)

@@ -31,8 +31,8 @@ class ObjectTable:
             eid = self.alias[eid]
         return self.entities.get(eid)
 
-    def _nearest(self, label: str, xyz, exclude=()) -> Entity | None:
-        best, best_d = None, self.gate
+    def _nearest(self, label: str, xyz, exclude=(), gate: float | None = None) -> Entity | None:
+        best, best_d = None, self.gate if gate is None else gate
         # carried entities keep the place they were picked up from, where no other target of
         # their label lies (targets are placed more than a gate apart): a box seen there is the
         # same one, dropped or never picked up; delivered ones are in the depot
@@ -115,12 +115,13 @@ class ObjectTable:
                 return True
         return False
 
-    def absorb_twin(self, e: Entity) -> Entity:
+    def absorb_twin(self, e: Entity, slack_m: float = 0.0) -> Entity:
         """A lost load just placed where its holder was last heard of: if that box has been
-        seen again on the floor there (the same label within the gate), the two are one
-        target. The lower id stays; the twin brings what was seen (position) and who goes for
-        it now; the status is the higher of the two, so it never goes back."""
-        twin = self._nearest(e.label, (e.x, e.y, e.z), exclude={e.id})
+        seen again on the floor there (the same label within the gate plus slack_m: the load
+        fell beside its holder, which may have moved on since it was last heard), the two are
+        one target. The lower id stays; the twin brings what was seen (position) and who goes
+        for it now; the status is the higher of the two, so it never goes back."""
+        twin = self._nearest(e.label, (e.x, e.y, e.z), exclude={e.id}, gate=self.gate + slack_m)
         if twin is None:
             return e
         keep, drop = (e, twin) if e.id < twin.id else (twin, e)
