@@ -26,6 +26,7 @@ def log(rows):
         cols["x"].append(0.0)
         cols["y"].append(0.0)
         cols["claimer"].append(-1)
+        cols["gone"].append(False)
     return cols
 
 
@@ -88,14 +89,22 @@ def test_delivered_entities_are_not_duplicates():
     assert max_duplicate_lifetime_steps(log(rows)) == 4
 
 
+def test_an_entity_known_to_be_gone_is_no_duplicate():
+    rows = [(s, 0, 1, C, 0) for s in range(1, 41)] + [(s, 0, 2, U, 0) for s in range(1, 41)]
+    cols = log(rows)
+    assert max_duplicate_lifetime_steps(cols) == 40
+    cols["gone"] = [eid == 1 and step > 10 for step, eid in zip(cols["step"], cols["entity"])]
+    assert max_duplicate_lifetime_steps(cols) == 10   # the robot looked at step 11: not there
+
+
 # ---------------------------------------------------------------- the entity log
 
 def agent(rid, objects):
     return SimpleNamespace(id=rid, know=SimpleNamespace(objects=objects))
 
 
-def table(*ents):
-    return SimpleNamespace(entities={e.id: e for e in ents})
+def table(*ents, gone=()):
+    return SimpleNamespace(entities={e.id: e for e in ents}, gone=set(gone))
 
 
 def ent(eid, label, x, y, status=Status.UNASSIGNED, claimer=-1):

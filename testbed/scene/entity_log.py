@@ -1,8 +1,9 @@
 """Per-step log of every robot's object table, written beside the trace as entities.parquet.
 
 One row per (step, robot, entity): entity id, label, x, y (the holder's estimated frame),
-status, claimer, and, for scoring only, `truth`: the index of the true target the entity
-stands for, -1 for none.
+status, claimer, `gone` (the robot looked and found it absent: it is kept, statuses never go
+back, but no longer pursued), and, for scoring only, `truth`: the index of the true target the
+entity stands for, -1 for none.
 
 Choices:
 - Oracle mode: all robots share one table, so it is logged once per step with robot = -1.
@@ -21,8 +22,8 @@ Choices:
   carrier or the depot would lose them in transport.
 - Cheap, it runs every step: columns are plain lists extended per robot.
 - Bounded over long runs when given a path (an episode run into a folder): every FLUSH_ROWS
-  rows go to `<path>.part` as a Parquet row group and leave memory, except the four columns
-  the trace checks need (step, robot, status, truth: 9 bytes a row, `metric_columns()`);
+  rows go to `<path>.part` as a Parquet row group and leave memory, except the five columns
+  the trace checks need (step, robot, status, truth, gone: 10 bytes a row, `metric_columns()`);
   `write(path)` finishes the file and renames it into place. The file holds the same table.
 """
 from __future__ import annotations
@@ -34,8 +35,9 @@ import pyarrow as pa
 
 from testbed.trace import ParquetStream, finish_table
 
-COLUMNS = ("step", "robot", "entity", "label", "x", "y", "status", "claimer", "truth")
-METRIC_TYPES = {"step": np.int32, "robot": np.int16, "status": np.int8, "truth": np.int16}   # as in table()
+COLUMNS = ("step", "robot", "entity", "label", "x", "y", "status", "claimer", "gone", "truth")
+METRIC_TYPES = {"step": np.int32, "robot": np.int16, "status": np.int8, "truth": np.int16,
+                "gone": np.bool_}   # as in table()
 FLUSH_ROWS = 8192
 
 
@@ -58,7 +60,7 @@ class EntityLog:
         tables = {id(a.know.objects): a for a in agents}
         shared = len(tables) < len(agents)
         for a in tables.values():
-            self._record_table(step, -1 if shared else a.id, a.know.objects.entities.values())
+            self._record_table(step, -1 if shared else a.id, a.know.objects)
         if self.stream is not None and len(self.columns["step"]) >= self.flush_rows:
             self._flush()
 
@@ -76,8 +78,8 @@ class EntityLog:
         parts = self._written + [{k: np.asarray(self.columns[k], dtype=t) for k, t in METRIC_TYPES.items()}]
         return {k: np.concatenate([p[k] for p in parts]) for k in METRIC_TYPES}
 
-    def _record_table(self, step: int, robot: int, entities) -> None:
-        ents = list(entities)
+    def _record_table(self, step: int, robot: int, objects) -> None:
+        ents = list(objects.entities.values())
         if not ents:
             return
         truth = self._match(robot, ents)
@@ -91,6 +93,7 @@ class EntityLog:
         c["y"].extend([e.y for e in ents])
         c["status"].extend([int(e.status) for e in ents])
         c["claimer"].extend([e.claimer for e in ents])
+        c["gone"].extend([e.id in objects.gone for e in ents])
         c["truth"].extend(truth)
 
     def _match(self, robot: int, ents) -> list[int]:
@@ -118,7 +121,7 @@ class EntityLog:
             "entity": pa.array(c["entity"], pa.int64()), "label": pa.array(c["label"], pa.string()),
             "x": pa.array(c["x"], pa.float32()), "y": pa.array(c["y"], pa.float32()),
             "status": pa.array(c["status"], pa.int8()), "claimer": pa.array(c["claimer"], pa.int16()),
-            "truth": pa.array(c["truth"], pa.int16()),
+            "gone": pa.array(c["gone"], pa.bool_()), "truth": pa.array(c["truth"], pa.int16()),
         })
 
     def write(self, path: Path) -> None:

@@ -9,7 +9,8 @@ target at a step is taken over all of its entities of that target.
   at a step being the maximum over the robot's entities of that target. Steps at which the
   robot holds no entity of the target are skipped (absence is not a status).
 - max_duplicate_lifetime_steps: the longest stretch of consecutive steps during which one robot
-  held two or more live (not delivered) entities of one true target. A stretch starts at the
+  held two or more live entities of one true target: not delivered, and not known to be gone
+  (the robot looked there and found nothing; column `gone`, False when the log has none). A stretch starts at the
   step the second entity is in the table, i.e. once both reports have been received.
 """
 from __future__ import annotations
@@ -67,6 +68,8 @@ def status_regressions(columns: Mapping) -> int:
 
 def max_duplicate_lifetime_steps(columns: Mapping) -> int:
     live = np.asarray(columns["status"], dtype=np.int64) < int(Status.DELIVERED)
+    if "gone" in columns:
+        live &= ~np.asarray(columns["gone"], dtype=bool)
     robot, truth, step, _ = _groups(columns, keep=live)
     if len(step) == 0:
         return 0
