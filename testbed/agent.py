@@ -258,10 +258,10 @@ class Agent:
                 if j != self.id and (math.dist(m.xy, self.pose[:2]) < 4.0 or self.silent(m))]
         if not near:
             return None
-        centres = (np.indices((grid.nx, grid.ny)) + 0.5) * grid.cell
+        cx, cy = grid.centres_xy
         d = np.full((grid.nx, grid.ny), np.inf)
         for x, y in near:
-            d = np.minimum(d, np.hypot(centres[0] - x, centres[1] - y))
+            d = np.minimum(d, np.hypot(cx - x, cy - y))
         return d < TEAMMATE_BLOCK_M, np.where(d < TEAMMATE_SOFT_M, TEAMMATE_SOFT_COST, 0.0)
 
     def _plan(self, t: float) -> None:
@@ -315,13 +315,13 @@ class Agent:
         busy = [m.xy for j, m in self.know.teammates.items() if j != self.id and m.busy and not self.silent(m)]
         if not busy or min(math.dist(b, self.pose[:2]) for b in busy) > MAKE_WAY_M:
             return None
-        centres = (np.indices((grid.nx, grid.ny)) + 0.5) * grid.cell
+        cx, cy = grid.centres_xy
         ok = np.isfinite(cm.dist)
         for x, y in busy:
-            ok &= np.hypot(centres[0] - x, centres[1] - y) >= CLEAR_OF_BUSY_M
+            ok &= np.hypot(cx - x, cy - y) >= CLEAR_OF_BUSY_M
         x0, y0, x1, y1 = self.depot
         m = CLEAR_OF_BUSY_M / 2
-        ok &= ~((centres[0] > x0 - m) & (centres[0] < x1 + m) & (centres[1] > y0 - m) & (centres[1] < y1 + m))
+        ok &= ~((cx > x0 - m) & (cx < x1 + m) & (cy > y0 - m) & (cy < y1 + m))
         if not ok.any():
             return None
         k = int(np.argmin(np.where(ok, cm.dist, np.inf)))

@@ -2,6 +2,8 @@
 robot's (estimated) world frame. Unknown = 0, free < 0, occupied > 0."""
 from __future__ import annotations
 
+from functools import cached_property
+
 import numpy as np
 from scipy import ndimage
 
@@ -35,6 +37,12 @@ class OccupancyGrid:
 
     def centre(self, i, j) -> np.ndarray:
         return (np.stack([i, j], axis=-1) + 0.5) * self.cell
+
+    @cached_property
+    def centres_xy(self) -> tuple[np.ndarray, np.ndarray]:
+        """x and y of every cell's centre, each (nx, ny); the grid never changes shape."""
+        i, j = np.indices((self.nx, self.ny))
+        return (i + 0.5) * self.cell, (j + 0.5) * self.cell
 
     # ------------------------------------------------------------------ updates
 
