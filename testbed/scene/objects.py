@@ -83,10 +83,7 @@ class ObjectTable:
             mine = twin
             if other.id < twin.id:
                 del self.entities[twin.id]
-                self.alias[twin.id] = other.id
-                if twin.id in self.gone:
-                    self.gone.discard(twin.id)
-                    self.gone.add(other.id)
+                self._alias(twin.id, other.id)
                 mine.id = other.id
                 self.entities[other.id] = mine
             else:
@@ -129,11 +126,15 @@ class ObjectTable:
         keep.status, keep.claimer = max(e.status, twin.status), twin.claimer
         keep.stamp = max(e.stamp, twin.stamp)
         del self.entities[drop.id]
-        self.alias[drop.id] = keep.id
-        if drop.id in self.gone:
-            self.gone.discard(drop.id)
-            self.gone.add(keep.id)
+        self._alias(drop.id, keep.id)
         return keep
+
+    def _alias(self, old: int, kept: int) -> None:
+        """Id `old` now names the entity kept under `kept` (what was known absent stays so)."""
+        self.alias[old] = kept
+        if old in self.gone:
+            self.gone.discard(old)
+            self.gone.add(kept)
 
     def release(self, e: Entity, stamp: float) -> None:
         """A lapsed claim (or a load dropped by a dead robot): the status stays, so statuses
