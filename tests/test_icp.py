@@ -241,7 +241,8 @@ def test_localizer_without_icp_is_dead_reckoning():
 def test_manhattan_angle_of_rotated_room():
     """Walls along axes rotated by -0.2 rad: the dominant direction is -0.2 modulo 90 degrees,
     also with a slanted wall beside them (trimmed away); a blob of random points has none."""
-    from testbed.estimation.icp import manhattan_angle, surface_normals, wall_manhattan
+    from testbed.estimation.icp import surface_normals
+    from testbed.estimation.manhattan import manhattan_angle, wall_manhattan
 
     rng = np.random.default_rng(0)
     t = rng.uniform(-3, 3, 2000)

@@ -36,7 +36,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from testbed.estimation.ekf import PoseEKF, relative_pose
-from testbed.estimation.manhattan import ManhattanHeading, manhattan_angle, wall_manhattan  # noqa: F401
+from testbed.estimation.manhattan import ManhattanHeading, wall_manhattan
 from testbed.estimation.settings import EstimationConfig
 from testbed.sensors.camera_model import se2_matrix
 from testbed.sensors.odometry import compose, wrap_angle

@@ -26,8 +26,8 @@ import numpy as np
 QUARTER = math.pi / 2
 
 
-def quarter_wrap(a: float) -> float:
-    """An angle folded into [-pi/4, pi/4): what is left of it modulo 90 degrees."""
+def quarter_wrap(a):
+    """An angle (or an array of them) folded into [-pi/4, pi/4): what is left modulo 90 degrees."""
     return (a + math.pi / 4) % QUARTER - math.pi / 4
 
 
@@ -50,7 +50,7 @@ def wall_manhattan(normals, linearity, min_linearity: float = 0.9,
     clutter do not pull it; strength and pieces count every wall piece."""
     wall = (linearity > min_linearity).astype(float)
     phi, strength = manhattan_angle(normals, wall)
-    off = (np.arctan2(normals[:, 1], normals[:, 0]) - phi + math.pi / 4) % QUARTER - math.pi / 4
+    off = quarter_wrap(np.arctan2(normals[:, 1], normals[:, 0]) - phi)
     inliers = wall * (np.abs(off) < trim_rad)
     if inliers.sum() > 0:
         phi = manhattan_angle(normals, inliers)[0]
