@@ -505,12 +505,15 @@ class Episode:
             "duplicate_pursuits": int(self.trace.totals()["duplicate_pursuits"]),
             **trace_checks.trace_metrics(self.entity_log.metric_columns()),
         }
-        scenes = [a.know.scene for a in self.agents if a.know.scene is not None]
+        scenes = [(a.know.scene, ents[i]) for i, a in enumerate(self.agents) if a.know.scene is not None]
         if scenes:
-            out["anchor_error_m"] = _median([quality.anchor_error_m(s.anchors()[0], self.layout, wall)
-                                             for s in scenes if len(s.anchors()[0])])
+            scored = [(s.anchors()[0], e) for s, e in scenes if len(s.anchors()[0])]
+            out["anchor_error_m"] = _median([quality.anchor_error_m(p, self.layout, wall) for p, e in scored])
+            fitted = [quality.fitted_errors(p, e, truth, self.layout, wall) for p, e in scored]
+            for k in ("anchor_error_fitted_m", "object_error_fitted_m"):
+                out[k] = _median([f[k] for f in fitted])
             out["edge_iou"] = _median([quality.edge_iou(s.edge_cells(), self.layout, self.cfg.scene.edge_cell_m)
-                                       for s in scenes])
+                                       for s, _ in scenes])
         return out
 
     def _ate_metrics(self) -> dict:

@@ -65,3 +65,24 @@ def test_a_lost_load_is_absorbed_within_the_gate_plus_slack():
         seen, _ = t.observe("green", (5.9, 10.0, 0.1), 0.1, 20.0)
         load = t.merge(Entity(3 << 16, "green", 5.4, 9.0, 0.1, 0.0, 0.1, Status.CARRIED, -1, 50.0))
         assert (t.absorb_twin(load, slack_m=slack) is seen) == absorbed   # 1.1 m apart
+
+
+def test_two_reports_that_converge_within_the_gate_become_one():
+    # One box reported from two drifted frames 1.06 m apart: two entities (gate 1.0) ...
+    t = ObjectTable(owner=2, gate_m=1.0)
+    mine, _ = t.observe("red", (5.01, 18.63, 0.1), 0.1, 0.0)
+    theirs = t.merge(Entity(1, "red", 4.11, 19.19, 0.1, 0.0, 0.1, Status.CLAIMED, 3, 1.0))
+    assert len(t.entities) == 2
+    # ... until my next sighting, in a frame re-aligned since, brings mine within the gate
+    kept, new = t.observe("red", (4.6, 18.8, 0.1), 0.05, 2.0)
+    assert not new and kept is theirs and list(t.entities) == [1]
+    assert t.get(mine.id) is theirs and kept.status == Status.CLAIMED and kept.claimer == 3
+    assert 4.11 < kept.x < 5.01
+
+
+def test_a_load_is_not_folded_into_another_box():
+    t = ObjectTable(owner=0, gate_m=1.0)
+    t.merge(Entity(3 << 16, "green", 5.0, 5.0, 0.1, 0.0, 0.1, Status.CARRIED, 3, 10.0))
+    far, _ = t.observe("green", (6.2, 5.0, 0.1), 0.1, 11.0)
+    t.observe("green", (5.9, 5.0, 0.1), 0.1, 12.0)            # fused towards the load
+    assert len(t.entities) == 2 and t.entities[3 << 16].status == Status.CARRIED

@@ -4,7 +4,8 @@ import pytest
 
 from testbed.config import Box
 from testbed.scene.quality import (_outline_points, anchor_error_m, duplicate_entities, duplicate_pursuits,
-                                   edge_iou, object_error_m, obstacle_boxes, true_outline)
+                                   edge_iou, fitted_errors, object_error_m, obstacle_boxes,
+                                   true_outline)
 from testbed.sim.layout import Layout, box_rect
 from testbed.types import Entity, Status
 
@@ -71,3 +72,35 @@ def test_duplicate_pursuits():
     # step 0: robots 0 and 1 on target 3 (robot 2 explores); step 1: three on target 1; step 2: none
     assert duplicate_pursuits(cols) == 2
     assert duplicate_pursuits({"step": [], "state": [], "target_truth": []}) == 0
+
+
+def _surface_samples(layout):
+    """Points on the walls and on the shelf's faces, 0.1 m apart, at two heights."""
+    out = []
+    for x in np.arange(0.0, 10.01, 0.1):
+        out += [(x, 0.0), (x, 8.0)]
+    for y in np.arange(0.0, 8.01, 0.1):
+        out += [(0.0, y), (10.0, y)]
+    for x in np.arange(4.0, 6.01, 0.1):
+        out += [(x, 4.5), (x, 5.5)]
+    for y in np.arange(4.5, 5.51, 0.1):
+        out += [(4.0, y), (6.0, y)]
+    xy = np.array(out)
+    return np.vstack([np.column_stack([xy, np.full(len(xy), z)]) for z in (0.5, 1.2)])
+
+
+def test_fitted_errors_remove_a_common_offset_but_not_disagreement(layout):
+    P = _surface_samples(layout)
+    th, d = 0.04, np.array([0.35, -0.25])
+    R = np.array([[np.cos(th), -np.sin(th)], [np.sin(th), np.cos(th)]])
+    drifted = P.copy()
+    drifted[:, :2] = (P[:, :2] - 5.0) @ R.T + 5.0 + d          # one frame, drifted as a whole
+    red = ent(1, "red", *((np.array([2.0, 6.0]) - 5.0) @ R.T + 5.0 + d))
+    assert anchor_error_m(drifted, layout) > 0.1
+    f = fitted_errors(drifted, [red], layout.targets, layout)
+    assert f["anchor_error_fitted_m"] < 0.02 and f["object_error_fitted_m"] < 0.05
+    # half the scene from a teammate whose frame is off by another 0.4 m each way: the fit cannot
+    # lay both halves onto the truth
+    half = drifted.copy()
+    half[::2, :2] += 0.4
+    assert fitted_errors(half, [red], layout.targets, layout)["anchor_error_fitted_m"] > 0.1

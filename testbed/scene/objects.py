@@ -58,7 +58,7 @@ class ObjectTable:
         self._fuse_position(e, xyz, sigma)
         e.stamp = max(e.stamp, t)
         self.gone.discard(e.id)
-        return e, False
+        return self._coalesce(e), False
 
     @staticmethod
     def _fuse_position(e: Entity, xyz, sigma: float) -> None:
@@ -91,7 +91,30 @@ class ObjectTable:
         if other.status >= Status.CARRIED or mine.status < Status.CARRIED:
             self._fuse_position(mine, (other.x, other.y, other.z), other.sigma)
         self.set_status(mine, other.status, other.claimer, other.stamp)
-        return mine
+        return self._coalesce(mine)
+
+    def _coalesce(self, e: Entity) -> Entity:
+        """Two entities of one label that fusion has moved within the gate of each other are
+        one target known twice: the twin test of `merge` runs only when an id is first heard,
+        and two reports of one box from drifted frames can arrive further apart than the gate
+        and converge later. The lower id stays and takes the other's position by confidence,
+        its status by the monotone merge (claims broken as usual). Loads are left alone: a
+        carried entity keeps its pickup place, and folding another box into it would lose
+        that box if the two were different targets."""
+        if e.status >= Status.CARRIED:
+            return e
+        twin = self._nearest(e.label, (e.x, e.y, e.z), exclude={e.id})
+        if twin is None or twin.status >= Status.CARRIED:
+            return e
+        keep, drop = (e, twin) if e.id < twin.id else (twin, e)
+        self._fuse_position(keep, (drop.x, drop.y, drop.z), drop.sigma)
+        self.set_status(keep, drop.status, drop.claimer, drop.stamp)
+        both_gone = keep.id in self.gone and drop.id in self.gone
+        del self.entities[drop.id]
+        self._alias(drop.id, keep.id)
+        if not both_gone:      # one of them was just seen, or is still worth a look
+            self.gone.discard(keep.id)
+        return keep
 
     def set_status(self, e: Entity, status: Status, claimer: int, stamp: float) -> bool:
         """Monotone status merge; returns True if anything changed."""

@@ -15,11 +15,20 @@ Choices:
   rasterised at the scoring cell. Both sets are dilated by one cell (3x3) before the IoU, so an
   edge one cell off its true place still counts: the tolerance covers rasterisation and a
   cell of position error, not drift beyond it.
+- Fitted errors (`anchor_error_fitted_m`, `object_error_fitted_m`): the same errors after
+  the one rigid planar motion (x, y, yaw) that best lays the robot's scene onto the true
+  surfaces. A robot's frame has drifted from the world's as a whole; that common offset is
+  the gauge of its own map, which no fusion can remove and which planning does not mind
+  (the robot plans in the same frame). What is left is how well the parts of the scene,
+  its own and its teammates', agree with each other: what cross-robot alignment is for. It
+  is the map analogue of an ATE taken after a rigid alignment (Horn/Umeyama), as SLAM
+  evaluations do; the plain errors above keep the drift in.
 - Pursuits: every (step, true target) with two or more robots in state "fetch" whose target
   corresponds to it counts once.
 """
 from __future__ import annotations
 
+import copy
 from collections.abc import Iterable, Mapping
 
 import numpy as np
@@ -56,6 +65,54 @@ def anchor_error_m(points: np.ndarray, layout: Layout, wall_height: float = 2.5)
     if len(P) == 0:
         return float("nan")
     return float(np.median(surface_distance(P, obstacle_boxes(layout, wall_height))))
+
+
+FIT_SAMPLES = 4000      # anchors used to find the fit (evenly spaced through the scene)
+FIT_TRUNCATE_M = 0.5    # distances beyond this count as this much in the fit (outliers)
+
+
+def scene_fit(points: np.ndarray, layout: Layout, wall_height: float = 2.5) -> np.ndarray:
+    """(dx, dy, dyaw, cx, cy): the planar rigid motion, a rotation by dyaw about (cx, cy)
+    followed by (dx, dy), that minimises the anchors' truncated mean distance to the true
+    surfaces. Deterministic (Powell from the identity); the identity without anchors."""
+    from scipy.optimize import minimize
+
+    P = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    if len(P) == 0:
+        return np.zeros(5)
+    P = P[np.linspace(0, len(P) - 1, min(len(P), FIT_SAMPLES)).astype(np.int64)]
+    c = P[:, :2].mean(axis=0)
+    boxes = obstacle_boxes(layout, wall_height)
+
+    def cost(q):
+        moved = apply_fit(P, np.array([q[0], q[1], q[2], c[0], c[1]]))
+        return float(np.minimum(surface_distance(moved, boxes), FIT_TRUNCATE_M).mean())
+
+    q = minimize(cost, np.zeros(3), method="Powell",
+                 options={"xtol": 1e-3, "ftol": 1e-5, "maxfev": 600}).x
+    return np.array([q[0], q[1], q[2], c[0], c[1]])
+
+
+def apply_fit(xyz: np.ndarray, fit: np.ndarray) -> np.ndarray:
+    """Points (N x 2 or N x 3) moved by a scene_fit; z unchanged."""
+    out = np.array(xyz, dtype=np.float64, copy=True)
+    dx, dy, th, cx, cy = fit
+    ca, sa = np.cos(th), np.sin(th)
+    x, y = out[:, 0] - cx, out[:, 1] - cy
+    out[:, 0], out[:, 1] = cx + ca * x - sa * y + dx, cy + sa * x + ca * y + dy
+    return out
+
+
+def fitted_errors(points, entities, true_targets, layout: Layout, wall_height: float = 2.5) -> dict:
+    """anchor_error_fitted_m and object_error_fitted_m of one robot's scene (see above)."""
+    fit = scene_fit(points, layout, wall_height)
+    ents = list(entities)
+    moved = apply_fit(np.array([(e.x, e.y) for e in ents]).reshape(-1, 2), fit)
+    ents = [copy.copy(e) for e in ents]
+    for e, (x, y) in zip(ents, moved):
+        e.x, e.y = float(x), float(y)
+    return {"anchor_error_fitted_m": anchor_error_m(apply_fit(points, fit), layout, wall_height),
+            "object_error_fitted_m": object_error_m(ents, true_targets)}
 
 
 def _match(entities: Iterable[Entity], true_targets, gate: float, max_status: Status):
