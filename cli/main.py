@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import datetime as _dt
 import json
+import os
 import sys
 from pathlib import Path
 
@@ -138,7 +139,8 @@ def print_sweep(summary: dict) -> None:
 
 @cli.command()
 @click.argument("spec", required=False, type=click.Path())
-@click.option("--preset", default=None, help="a shipped sweep instead of SPEC: pose-noise, team-size, bandwidth, loss, paper, alignment")
+@click.option("--preset", default=None, help="a shipped sweep instead of SPEC: pose-noise, team-size, bandwidth, loss, loss30, paper, "
+              "alignment, kill, blackout")
 @click.option("--out", type=click.Path(), default=None, help="sweep folder (default sweeps/<name>)")
 @click.option("--workers", type=click.IntRange(min=1), default=None, help="parallel runs (local default 1; ray: all CPUs)")
 @click.option("--executor", type=click.Choice(["local", "ray"]), default="local")
@@ -226,13 +228,19 @@ def bench(ctx, world, robots, mode, perception, steps, seed, overrides, as_json)
 @click.option("--edge-size", type=click.IntRange(16), default=256, show_default=True,
               help="square input of the timed edge inference (besides the camera's resolution)")
 @click.option("--seed", type=int, default=0)
-@click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE", help="e.g. run.threads=2")
+@click.option("--threads", type=click.IntRange(1), default=None,
+              help="torch threads for the edge network [default: every core of this machine; "
+                   "episodes use run.threads, 1 unless set, since sweeps run one per core]")
+@click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE", help="e.g. perception.edge_model=small")
 @click.option("--out", type=click.Path(dir_okay=False), default=None, help="also write the figures as JSON")
 @click.option("--json", "as_json", is_flag=True, help="print the figures as JSON")
-def bench_perception(world, robots, poses, repeats, edge_size, seed, overrides, out, as_json):
+def bench_perception(world, robots, poses, repeats, edge_size, seed, threads, overrides, out, as_json):
     """Per-image cost of render, edges, anchors and detection, single and batched across robots."""
     from testbed.bench import format_perception_bench, run_perception_bench
 
+    overrides = list(overrides)
+    if threads is not None or not any(o.startswith("run.threads=") for o in overrides):
+        overrides.append(f"run.threads={threads or os.cpu_count() or 1}")
     r = run_perception_bench(world, robots, poses, repeats, seed, edge_size, overrides)
     if out:
         Path(out).parent.mkdir(parents=True, exist_ok=True)

@@ -105,8 +105,9 @@ def run_perception_bench(world: str = "warehouse", robots: int = 6, poses: int =
     once for all robots' images of a pose set ("batched", per image): edges run as one torch
     batch, the other stages have no batched form, so theirs is the loop over the robots.
     Every figure is over repeats x poses (x robots, single) timings, after one warm-up call.
-    Torch uses run.threads threads, as in an episode (EdgeDetector splits a batch across
-    them). The 1-minute load average at start and end is recorded: the cores may be shared."""
+    Torch uses run.threads threads (EdgeDetector splits a batch across them); the CLI sets
+    it to every core unless told otherwise, while an episode keeps 1 unless set, since
+    sweeps run one episode per core. The 1-minute load average at start and end is recorded: the cores may be shared."""
     import cv2
 
     from testbed.sim.quiet import quiet_stdout

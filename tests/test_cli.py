@@ -32,6 +32,13 @@ def test_help_is_light():
     assert run("--help").returncode == 0
 
 
+def test_sweep_help_names_every_preset():
+    from testbed.experiments.sweep import preset_names
+
+    text = "".join(run("sweep", "--help").stdout.split())   # click may wrap at a hyphen
+    assert all(name in text for name in preset_names())
+
+
 def test_worlds_lists_shipped():
     r = run("worlds")
     assert r.returncode == 0 and "warehouse" in r.stdout and "small" in r.stdout
