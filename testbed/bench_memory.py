@@ -67,6 +67,61 @@ def rss_mib() -> float:
         return peak / 2 ** 20 if sys.platform == "darwin" else peak / 1024
 
 
+def allocator_mib() -> dict:
+    """Where the process's memory sits, by allocator [MiB]:
+    - malloc_in_use / malloc_free: glibc's heap (mallinfo2): bytes handed out to native code
+      (numpy buffers, KISS-ICP, PyBullet, torch) and bytes it holds free; empty off glibc;
+    - pymalloc_blocks / pymalloc_slack: CPython's small-object arenas (sys._debugmallocstats):
+      bytes in live objects, and arena bytes holding none (an arena goes back to the system
+      only when all of it is free, so objects freed among long-lived ones leave it pinned)."""
+    out = {}
+    import ctypes
+
+    class _Mallinfo2(ctypes.Structure):
+        _fields_ = [(n, ctypes.c_size_t) for n in ("arena", "ordblks", "smblks", "hblks", "hblkhd", "usmblks",
+                                                    "fsmblks", "uordblks", "fordblks", "keepcost")]
+    try:
+        fn = ctypes.CDLL("libc.so.6").mallinfo2
+        fn.restype = _Mallinfo2
+        m = fn()
+        out["malloc_in_use_mib"] = (m.uordblks + m.hblkhd) / 2 ** 20
+        out["malloc_free_mib"] = m.fordblks / 2 ** 20
+    except (OSError, AttributeError):
+        pass
+    stats = _pymalloc_stats()
+    if stats:
+        blocks = stats.get("bytes in allocated blocks", 0)
+        arena_bytes = sum(v for k, v in stats.items() if k.startswith("bytes in") or k.startswith("bytes lost to")
+                          and "arena map" not in k)
+        out["pymalloc_blocks_mib"] = blocks / 2 ** 20
+        out["pymalloc_slack_mib"] = (arena_bytes - blocks) / 2 ** 20
+    return out
+
+
+def _pymalloc_stats() -> dict:
+    """The '# name = value' lines of sys._debugmallocstats(), which writes to the C stderr."""
+    import re
+    import tempfile
+
+    if not hasattr(sys, "_debugmallocstats"):
+        return {}
+    sys.stderr.flush()
+    saved = os.dup(2)
+    with tempfile.TemporaryFile(mode="w+") as f:
+        os.dup2(f.fileno(), 2)
+        try:
+            sys._debugmallocstats()
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
+        f.seek(0)
+        text = f.read()
+    out = {}
+    for name, value in re.findall(r"^# ([^=]+?)\s*=\s*([\d,]+)$", text, flags=re.M):
+        out[re.sub(r"in \d+ unused pools", "in unused pools", name)] = int(value.replace(",", ""))
+    return out
+
+
 # ---------------------------------------------------------------- what could grow
 
 def _per_robot(ep, fn) -> list[int]:
@@ -209,6 +264,7 @@ class _Sampler:
         if self.trim:
             malloc_trim()
             row["rss_trimmed_mib"] = rss_mib()
+        row["allocators"] = allocator_mib()
         if self.heap:
             row["heap_mib"] = tracemalloc.get_traced_memory()[0] / 2 ** 20
             if step == self.baseline:
@@ -290,10 +346,14 @@ def run_memory_bench(world: str = "warehouse", robots: int = 6, mode: str = "sem
     judged = "rss_trimmed_mib" if trim else "rss_mib"
     at_base, at_end = accounted_mib(base["sizes"], per_element), accounted_mib(end["sizes"], per_element)
     accounted = {g: at_end[g] - at_base[g] for g in GROUPS}
+    # Python's arenas pinned by a few live objects are allocator slack like glibc's, but
+    # measured: counted as accounted, not left to the tolerance.
+    accounted["pymalloc_slack"] = _alloc_growth(base, end).get("pymalloc_slack_mib", 0.0)
     unaccounted = end[judged] - base[judged] - sum(accounted.values())
     mid = next(s for s in samples if s["step"] >= end["step"] / 2)   # the second half, past the warm-up
     at_mid = accounted_mib(mid["sizes"], per_element)
-    unaccounted_late = end[judged] - mid[judged] - sum(at_end[g] - at_mid[g] for g in GROUPS)
+    unaccounted_late = (end[judged] - mid[judged] - sum(at_end[g] - at_mid[g] for g in GROUPS)
+                        - _alloc_growth(mid, end).get("pymalloc_slack_mib", 0.0))
     out = {
         "scenario": {"world": world, "robots": robots, "mode": mode, "perception": cfg.perception.mode,
                      "steps": steps, "every": every, "seed": seed, "overrides": list(overrides), "heap": heap,
@@ -305,6 +365,7 @@ def run_memory_bench(world: str = "warehouse", robots: int = 6, mode: str = "sem
         **(_growth(samples, "rss_trimmed_mib", base, "live_") if trim else {}),
         "judged_on": judged,
         "accounted_growth_mib": accounted,
+        "allocator_growth_mib": _alloc_growth(base, end),
         "icp_bytes_per_point_measured": icp_bytes,
         "unaccounted_growth_mib": unaccounted,
         "second_half_from_step": mid["step"],
@@ -320,6 +381,12 @@ def run_memory_bench(world: str = "warehouse", robots: int = 6, mode: str = "sem
         out["heap_growth_mib"] = end["heap_mib"] - base["heap_mib"]
         out["top_growth"] = _top_growth(sampler.snap_base, sampler.snap_end)
     return out
+
+
+def _alloc_growth(a: dict, b: dict) -> dict:
+    """Growth of each allocator figure from sample a to sample b [MiB]."""
+    x, y = a.get("allocators", {}), b.get("allocators", {})
+    return {k: y[k] - x[k] for k in y if k in x}
 
 
 # ---------------------------------------------------------------- printing
@@ -356,10 +423,13 @@ def format_memory_bench(r: dict) -> str:
     acc = r["accounted_growth_mib"]
     if r.get("icp_bytes_per_point_measured"):
         lines.append(f"KISS-ICP maps, measured by freeing them at the end: {r['icp_bytes_per_point_measured']:.0f} B a point")
+    if r.get("allocator_growth_mib"):
+        lines.append(f"by allocator after step {r['baseline_step']}: " + ", ".join(
+            f"{k.removesuffix('_mib').replace('_', ' ')} {v:+.1f} MiB" for k, v in r["allocator_growth_mib"].items()))
     lines.append(f"verdict: RSS grew {r['growth_after_baseline_mib']:+.1f} MiB after step {r['baseline_step']} "
                  f"(second-half slope {r['late_slope_mib_per_100_steps']:+.2f} MiB per 100 steps){live}. "
                  f"Accounted: bounded scene {acc['scene']:+.1f} MiB, output {acc['output']:+.1f} MiB, queues "
-                 f"{acc['queues']:+.1f} MiB; the rest {r['unaccounted_growth_mib']:+.1f} MiB"
+                 f"{acc['queues']:+.1f} MiB, Python arena slack {acc.get('pymalloc_slack', 0.0):+.1f} MiB; the rest {r['unaccounted_growth_mib']:+.1f} MiB"
                  + (" (after malloc_trim)" if trim else "") + f" against {r['tolerance_mib']:.0f} MiB allowed: "
                  + ("bounded" if r["bounded"] else "NOT bounded")
                  + f"; from step {r['second_half_from_step']} on, the rest is {r['unaccounted_second_half_mib']:+.1f} MiB")

@@ -32,7 +32,12 @@ def test_bench_memory_table_and_json(tmp_path):
     assert res["metrics"]["steps"] == 30 and res["baseline_step"] == 10
     assert all(s["rss_mib"] > 0 and s["rss_trimmed_mib"] > 0 for s in res["samples"])
     assert res["scenario"]["trim"] and res["judged_on"] == "rss_trimmed_mib" and "live_growth_after_baseline_mib" in res
-    assert isinstance(res["bounded"], bool) and set(res["accounted_growth_mib"]) == {"scene", "output", "queues"}
+    assert isinstance(res["bounded"], bool)
+    assert set(res["accounted_growth_mib"]) == {"scene", "output", "queues", "pymalloc_slack"}
+    alloc = res["samples"][-1]["allocators"]
+    assert alloc["pymalloc_blocks_mib"] > 1 and alloc["pymalloc_slack_mib"] >= 0 and alloc["malloc_in_use_mib"] > 1
+    assert res["accounted_growth_mib"]["pymalloc_slack"] == pytest.approx(res["allocator_growth_mib"]["pymalloc_slack_mib"])
+    assert "by allocator after step 10" in r.stdout and "Python arena slack" in r.stdout
     assert res["unaccounted_growth_mib"] == pytest.approx(
         res["live_growth_after_baseline_mib"] - sum(res["accounted_growth_mib"].values()))
     end, base = res["sizes_at_end"], res["sizes_at_baseline"]
