@@ -34,6 +34,7 @@ SKIP_S = 30.0
 TEAMMATE_BLOCK_M = 0.45    # planning: a path this close to a teammate's centre would touch it
 TEAMMATE_SOFT_M = 1.0      # ... and within this much it costs extra
 TEAMMATE_SOFT_COST = 4.0
+BOX_SOFT_M = 0.7           # planning: boxes on the floor (left out of the map) cost extra this close
 LOST_LOAD_SLACK_M = 1.0    # a dropped load lies 0.6 m behind its holder, heard of a moment before
 MAKE_WAY_M = 2.5           # an idle robot this close to a busy teammate gets out of its way:
 CLEAR_OF_BUSY_M = 3.5      # to the nearest place this far from every busy one, off the depot
@@ -248,26 +249,39 @@ class Agent:
         """Not heard from for the claim timeout: maybe dead, and then an obstacle."""
         return self.last_t - mate.heard > self.co.claim_timeout_s
 
-    def _teammate_cost(self, grid: OccupancyGrid) -> tuple[np.ndarray, np.ndarray] | None:
-        """Teammates near me (or silent: maybe dead) as obstacles for planning: a disk of
-        TEAMMATE_BLOCK_M around each that no path enters (two bodies would overlap), and a
-        dearer ring out to TEAMMATE_SOFT_M that paths pass through only when there is no room
-        beside it. A hard block as wide as an aisle made robots meeting in one plan detours,
-        drive back into range of each other and turn again, for hundreds of steps."""
-        near = [m.xy for j, m in self.know.teammates.items()
-                if j != self.id and (math.dist(m.xy, self.pose[:2]) < 4.0 or self.silent(m))]
-        if not near:
+    def _dynamic_cost(self, grid: OccupancyGrid) -> tuple[np.ndarray, np.ndarray] | None:
+        """What moves or gets picked up, as obstacles for planning: a disk around each that
+        no path enters (bodies would overlap) and a dearer ring that paths pass through only
+        when there is no room beside it.
+        - Teammates near me (or silent: maybe dead): TEAMMATE_BLOCK_M and TEAMMATE_SOFT_M. A
+          hard block as wide as an aisle made robots meeting in one plan detours, drive back
+          into range of each other and turn again, for hundreds of steps.
+        - Boxes on the floor that I know of, but my own target: their pixels are left out of
+          the map so that targets stay reachable, so without this a path ran through a box
+          beside the one fetched, the safety ring stopped the robot and it replanned the same
+          path for 120 steps (semantic, 4 robots, seed 1)."""
+        discs = [(m.xy, TEAMMATE_BLOCK_M, TEAMMATE_SOFT_M) for j, m in self.know.teammates.items()
+                 if j != self.id and (math.dist(m.xy, self.pose[:2]) < 4.0 or self.silent(m))]
+        box_block = self.cfg.robot.radius + self.cfg.world.targets.size / 2
+        objs = self.know.objects
+        discs += [((e.x, e.y), box_block, BOX_SOFT_M) for e in objs.entities.values()
+                  if e.status < Status.CARRIED and e.id != self.target and e.id not in objs.gone
+                  and math.dist((e.x, e.y), self.pose[:2]) < 6.0]
+        if not discs:
             return None
         cx, cy = grid.centres_xy
-        d = np.full((grid.nx, grid.ny), np.inf)
-        for x, y in near:
-            d = np.minimum(d, np.hypot(cx - x, cy - y))
-        return d < TEAMMATE_BLOCK_M, np.where(d < TEAMMATE_SOFT_M, TEAMMATE_SOFT_COST, 0.0)
+        blocked = np.zeros((grid.nx, grid.ny), bool)
+        extra = np.zeros((grid.nx, grid.ny))
+        for (x, y), block_m, soft_m in discs:
+            d = np.hypot(cx - x, cy - y)
+            blocked |= d < block_m
+            extra = np.maximum(extra, np.where(d < soft_m, TEAMMATE_SOFT_COST, 0.0))
+        return blocked, extra
 
     def _plan(self, t: float) -> None:
         grid = self.know.grid
-        mates = self._teammate_cost(grid)
-        cost = planner.cell_costs(grid, self.co.inflate_m, *(mates or ()))
+        dynamic = self._dynamic_cost(grid)
+        cost = planner.cell_costs(grid, self.co.inflate_m, *(dynamic or ()))
         cm = planner.plan_from(grid, self.pose[:2], cost)
         self.last_plan_t = t
         goal_cell = None
