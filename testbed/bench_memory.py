@@ -5,7 +5,9 @@ last delivery), with its trace and entity log streamed to a scratch folder as `t
 does. Every `every` steps, at the baseline step and at the last step, the episode's progress
 callback samples:
 - the process's resident memory (RSS, /proc/self/statm; ru_maxrss where there is no /proc);
-- with `trim`, RSS again after malloc_trim(0): glibc keeps freed memory from past peaks
+- with `trim`, RSS again after malloc_trim(0), in all and its anonymous part (RssAnon: not
+  the shared libraries' file-backed pages, which come in as code paths first run; the verdict
+  is judged on it where /proc has it): glibc keeps freed memory from past peaks
   (fragmented arenas), so raw RSS also moves with the largest temporaries so far; trimmed
   RSS is closer to what is live;
 - with `heap`, the Python heap as tracemalloc counts it (slow: every allocation is traced,
@@ -120,6 +122,21 @@ def _pymalloc_stats() -> dict:
     for name, value in re.findall(r"^# ([^=]+?)\s*=\s*([\d,]+)$", text, flags=re.M):
         out[re.sub(r"in \d+ unused pools", "in unused pools", name)] = int(value.replace(",", ""))
     return out
+
+
+def rss_anon_mib() -> float | None:
+    """The anonymous part of resident memory [MiB] (/proc/self/status RssAnon): what the
+    process allocated. The rest of RSS is file-backed, the pages of the shared libraries'
+    code and data (torch alone maps hundreds of MiB), which come in the first time a code
+    path runs and are bounded by the libraries' size. None where there is no such line."""
+    try:
+        with open("/proc/self/status") as f:
+            for line in f:
+                if line.startswith("RssAnon:"):
+                    return int(line.split()[1]) / 1024
+    except (OSError, ValueError):
+        pass
+    return None
 
 
 # ---------------------------------------------------------------- what could grow
@@ -264,6 +281,9 @@ class _Sampler:
         if self.trim:
             malloc_trim()
             row["rss_trimmed_mib"] = rss_mib()
+            anon = rss_anon_mib()
+            if anon is not None:
+                row["rss_trimmed_anon_mib"] = anon
         row["allocators"] = allocator_mib()
         if self.heap:
             row["heap_mib"] = tracemalloc.get_traced_memory()[0] / 2 ** 20
@@ -344,6 +364,8 @@ def run_memory_bench(world: str = "warehouse", robots: int = 6, mode: str = "sem
     base = next(s for s in samples if s["step"] == baseline)
     end = samples[-1]
     judged = "rss_trimmed_mib" if trim else "rss_mib"
+    if trim and all("rss_trimmed_anon_mib" in x for x in samples):
+        judged = "rss_trimmed_anon_mib"   # library pages coming in are not the episode's memory
     at_base, at_end = accounted_mib(base["sizes"], per_element), accounted_mib(end["sizes"], per_element)
     accounted = {g: at_end[g] - at_base[g] for g in GROUPS}
     # Python's arenas pinned by a few live objects are allocator slack like glibc's, but
@@ -363,6 +385,7 @@ def run_memory_bench(world: str = "warehouse", robots: int = 6, mode: str = "sem
         "baseline_step": base["step"],
         **_growth(samples, "rss_mib", base, ""),
         **(_growth(samples, "rss_trimmed_mib", base, "live_") if trim else {}),
+        **(_growth(samples, judged, base, "anon_") if judged == "rss_trimmed_anon_mib" else {}),
         "judged_on": judged,
         "accounted_growth_mib": accounted,
         "allocator_growth_mib": _alloc_growth(base, end),
@@ -420,6 +443,9 @@ def format_memory_bench(r: dict) -> str:
     lines.append("streamed to disk, not held: " + ", ".join(f"{k} {v / 2 ** 20:.2f} MiB" for k, v in r["file_bytes"].items()))
     live = (f"; after malloc_trim {r['live_growth_after_baseline_mib']:+.1f} MiB, second-half slope "
             f"{r['live_late_slope_mib_per_100_steps']:+.2f} MiB per 100 steps" if trim else "")
+    if r["judged_on"] == "rss_trimmed_anon_mib":
+        live += (f"; of it anonymous (allocated, not library pages) {r['anon_growth_after_baseline_mib']:+.1f} MiB, "
+                 f"slope {r['anon_late_slope_mib_per_100_steps']:+.2f}")
     acc = r["accounted_growth_mib"]
     if r.get("icp_bytes_per_point_measured"):
         lines.append(f"KISS-ICP maps, measured by freeing them at the end: {r['icp_bytes_per_point_measured']:.0f} B a point")
@@ -430,7 +456,8 @@ def format_memory_bench(r: dict) -> str:
                  f"(second-half slope {r['late_slope_mib_per_100_steps']:+.2f} MiB per 100 steps){live}. "
                  f"Accounted: bounded scene {acc['scene']:+.1f} MiB, output {acc['output']:+.1f} MiB, queues "
                  f"{acc['queues']:+.1f} MiB, Python arena slack {acc.get('pymalloc_slack', 0.0):+.1f} MiB; the rest {r['unaccounted_growth_mib']:+.1f} MiB"
-                 + (" (after malloc_trim)" if trim else "") + f" against {r['tolerance_mib']:.0f} MiB allowed: "
+                 + {"rss_trimmed_anon_mib": " (anonymous, after malloc_trim)", "rss_trimmed_mib": " (after malloc_trim)"}
+                 .get(r["judged_on"], "") + f" against {r['tolerance_mib']:.0f} MiB allowed: "
                  + ("bounded" if r["bounded"] else "NOT bounded")
                  + f"; from step {r['second_half_from_step']} on, the rest is {r['unaccounted_second_half_mib']:+.1f} MiB")
     return "\n".join(lines)

@@ -31,7 +31,8 @@ def test_bench_memory_table_and_json(tmp_path):
     assert [s["step"] for s in res["samples"]] == [10, 20, 30]
     assert res["metrics"]["steps"] == 30 and res["baseline_step"] == 10
     assert all(s["rss_mib"] > 0 and s["rss_trimmed_mib"] > 0 for s in res["samples"])
-    assert res["scenario"]["trim"] and res["judged_on"] == "rss_trimmed_mib" and "live_growth_after_baseline_mib" in res
+    assert res["scenario"]["trim"] and res["judged_on"] == "rss_trimmed_anon_mib" and "live_growth_after_baseline_mib" in res
+    assert all(0 < s["rss_trimmed_anon_mib"] < s["rss_trimmed_mib"] for s in res["samples"])
     assert isinstance(res["bounded"], bool)
     assert set(res["accounted_growth_mib"]) == {"scene", "output", "queues", "pymalloc_slack"}
     alloc = res["samples"][-1]["allocators"]
@@ -39,7 +40,7 @@ def test_bench_memory_table_and_json(tmp_path):
     assert res["accounted_growth_mib"]["pymalloc_slack"] == pytest.approx(res["allocator_growth_mib"]["pymalloc_slack_mib"])
     assert "by allocator after step 10" in r.stdout and "Python arena slack" in r.stdout
     assert res["unaccounted_growth_mib"] == pytest.approx(
-        res["live_growth_after_baseline_mib"] - sum(res["accounted_growth_mib"].values()))
+        res["anon_growth_after_baseline_mib"] - sum(res["accounted_growth_mib"].values()))
     end, base = res["sizes_at_end"], res["sizes_at_baseline"]
     assert end["trace_rows"] == 2 * 30 and base["trace_rows"] == 2 * 10
     assert len(end["scene_anchors"]) == 2 and len(end["objects"]) == 2      # per robot
