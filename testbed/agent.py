@@ -56,6 +56,7 @@ class Knowledge:
     objects: ObjectTable
     teammates: dict[int, Teammate] = field(default_factory=dict)
     scene: object = None    # SharedScene (semantic mode): fused anchors and edges, frame alignment
+    searched: object = None  # SearchedLayer: where teammates' cameras looked (not in oracle mode)
 
 
 def turn_limit(cfg: Config) -> float:
@@ -295,12 +296,10 @@ class Agent:
             goal_cell = cm.nearest_reachable(slot, 1.0, closest_to_centre=True)
             self.goal = slot
         else:
-            goal = explore.choose_frontier(grid, cm, self.co.frontier_min_cells, self._others_xy(),
-                                           self.co.teammate_spread_m, self.blacklist)
+            goal = self._choose_frontier(grid, cm)
             if goal is None and self.blacklist:
                 self.blacklist.clear()
-                goal = explore.choose_frontier(grid, cm, self.co.frontier_min_cells, self._others_xy(),
-                                               self.co.teammate_spread_m, self.blacklist)
+                goal = self._choose_frontier(grid, cm)
             self.state = "explore" if goal is not None else "idle"
             self.goal = goal
             if goal is not None:
@@ -321,6 +320,11 @@ class Agent:
         else:
             self.unreachable = 0
         self.path = planner.simplify(path) if path is not None else None
+
+    def _choose_frontier(self, grid: OccupancyGrid, cm):
+        return explore.choose_frontier(grid, cm, self.co.frontier_min_cells, self._others_xy(),
+                                       self.co.teammate_spread_m, self.blacklist,
+                                       searched=self.know.searched, searched_penalty=self.co.searched_penalty_m)
 
     def _make_way(self, grid: OccupancyGrid, cm) -> tuple[int, int] | None:
         """Where an idle robot should go so that it blocks nobody, or None to stay. Idle

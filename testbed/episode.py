@@ -18,6 +18,7 @@ from testbed.perception.detection import Detection
 from testbed.perception.detection_score import DetectionScore
 from testbed.perception.mapping import ColumnRays
 from testbed.profiling import Profiler
+from testbed.coordination.searched import SearchedLayer
 from testbed.sensors.proximity import ProximityRing
 from testbed.robot.diffdrive import DiffDriveRobot
 from testbed.scene.entity_log import EntityLog
@@ -198,8 +199,12 @@ class Episode:
     # ------------------------------------------------------------------ setup
 
     def _new_knowledge(self, owner: int) -> Knowledge:
-        return Knowledge(OccupancyGrid(self.cfg.world.size, self.cfg.coordination.grid_cell_m),
-                         ObjectTable(owner, self.cfg.scene.object_gate_m))
+        cfg = self.cfg
+        grid = OccupancyGrid(cfg.world.size, cfg.coordination.grid_cell_m)
+        searched = None
+        if cfg.run.mode != "oracle" and cfg.coordination.searched_range_m > 0:   # oracle: one map
+            searched = SearchedLayer(grid, self.camera.K.hfov, cfg.coordination.searched_range_m)
+        return Knowledge(grid, ObjectTable(owner, cfg.scene.object_gate_m), searched=searched)
 
     def _make_agents(self) -> list[Agent]:
         cfg = self.cfg

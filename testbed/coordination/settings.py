@@ -16,6 +16,11 @@ class CoordinationConfig(Section):
     replan_s: float = Field(3.0, gt=0)
     lookahead_m: float = Field(0.6, gt=0)
     teammate_spread_m: float = Field(4.0, ge=0, description="frontier penalty radius around teammates' goals")
+    searched_range_m: float = Field(
+        4.0, ge=0, description="a frontier inside a teammate's camera view (from the pose in its message "
+        "headers) out to this range counts as searched, see coordination/searched.py; 0 turns it off")
+    searched_penalty_m: float = Field(
+        10.0, ge=0, description="frontier score penalty [m of path] for a fully searched frontier cluster")
 
 
 class FaultsConfig(Section):

@@ -59,6 +59,9 @@ class Fusion:
             self._semantic(msg)
         elif isinstance(msg, RawPayload):
             self._raw(msg, t)
+        if a.know.searched is not None:   # after this message's edges reached my grid
+            heading = a.know.scene.aligner.apply_yaw(sender, h.theta) if a.know.scene is not None else h.theta
+            a.know.searched.mark_view(a.know.grid, hx, hy, heading)
 
     def _claims_of(self, sender: int, target: int, stamp: float) -> None:
         """Claims are soft state: each heartbeat names what its sender is after now. A claim

@@ -33,6 +33,11 @@ class Intrinsics:
         fy = (height / 2) / math.tan(math.radians(fov_deg) / 2)
         return cls(width, height, fy, fy, (width - 1) / 2, (height - 1) / 2 - 0.5)
 
+    @property
+    def hfov(self) -> float:
+        """Horizontal field of view [rad]."""
+        return 2 * math.atan((self.width / 2) / self.fx)
+
     def scaled(self, width: int, height: int) -> "Intrinsics":
         sx, sy = width / self.width, height / self.height
         return Intrinsics(width, height, self.fx * sx, self.fy * sy,
