@@ -17,7 +17,7 @@ class Talker:
 
 
 def receiver():
-    know = SimpleNamespace(objects=ObjectTable(owner=1, gate_m=1.5), teammates={}, scene=None)
+    know = SimpleNamespace(objects=ObjectTable(owner=1, gate_m=1.5), teammates={}, scene=None, searched=None)
     return Fusion(SimpleNamespace(know=know), Talker())
 
 

@@ -207,13 +207,15 @@ def test_apply_helpers_agree_with_the_transform():
     np.testing.assert_array_equal(aligner.transform(9), np.eye(3))
 
 
-def test_a_single_wall_corrects_only_across_it():
+def test_a_single_wall_is_not_enough_to_correct_a_frame():
+    # One straight wall pins only the direction across it; along it the fit is free to slide
+    # (with true poses, parallel shelf faces made corrections of 0.5-0.95 m), so the
+    # registration is refused on its constraint and the correction stays the identity.
     rng = np.random.default_rng(0)
     x, z = np.arange(2, 12, 0.1), np.arange(0.15, 1.8, 0.15)
     wall = np.column_stack([np.repeat(x, len(z)), np.full(x.size * z.size, 5.0), np.tile(z, x.size)])
     scene = own_scene((wall + rng.normal(0, 0.02, wall.shape), np.ones(len(wall))))
     P = to_frame(se2(0.4, -0.3, 0.0), wall + rng.normal(0, 0.02, wall.shape))
-    align(scene.aligner, 1, P, scene.own_anchors()[0])
-    cx, cy, cyaw = scene.aligner.correction(1)
-    assert abs(cy + 0.3) < 0.05 and abs(np.degrees(cyaw)) < 0.5
-    assert -0.05 < cx < 0.45      # along the wall: nothing to go by, so no wandering off
+    assert not any(align(scene.aligner, 1, P, scene.own_anchors()[0]))
+    assert scene.aligner.last[1].constraint < scene.cfg.align_min_constraint
+    np.testing.assert_array_equal(scene.aligner.transform(1), np.eye(3))

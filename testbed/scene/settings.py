@@ -14,3 +14,10 @@ class SceneConfig(Section):
     align_max_rmse_m: float = Field(0.08, gt=0, description="max point-to-plane RMSE of an accepted registration")
     align_gain: float = Field(0.5, gt=0, le=1, description="blend of an accepted registration into the correction")
     align_period_s: float = Field(5.0, ge=0, description="register a sender's anchors at most this often")
+    align_max_jump_m: float = Field(
+        1.0, gt=0, description="largest accepted change of a correction at the overlap, per registration "
+        "(a correction is tracked from the start, when all frames agree; 0.3 kept ideal-mode corrections "
+        "smaller but lost the real 1 m offsets of 2x noise)")
+    align_min_constraint: float = Field(
+        0.1, ge=0, le=1, description="least ratio of the weaker to the stronger x, y information of a "
+        "registration's matched normals (0: a single direction of walls, free to slide along them)")

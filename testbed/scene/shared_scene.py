@@ -37,8 +37,14 @@ along it) at its prior value instead of letting it wander. A registration is acc
 with enough matched anchors, a high enough fitness, a low point-to-plane RMSE and a bounded
 jump from the current correction; it is then blended in with gain cfg.align_gain, so one bad
 registration moves the correction only part-way and later messages keep tracking the drift.
-The jump bound (MAX_JUMP_M) means the correction is tracked from the start, when all frames
-agree, rather than found from scratch: an offset beyond it is never accepted.
+The jump bound (cfg.align_max_jump_m) means the correction is tracked from the start, when all
+frames agree, rather than found from scratch: an offset beyond it is never accepted. The
+constraint test (cfg.align_min_constraint: the weaker direction of the x, y information of
+the matched normals against the stronger) is there because, with true poses (ideal
+perception, where every correction should stay 0), registrations that slid along a shelf
+row were accepted without it: robots held teammates' frames 0.5-0.95 m off, and the phantom
+walls this drew closed the way to a target beside the east wall for 100 steps (6 robots,
+seed 2). With it those corrections stay within 0.05 m for most pairs and 0.47 m at worst.
 """
 from __future__ import annotations
 
@@ -63,7 +69,6 @@ ICP_DAMPING = 1e-3       # prior weight, relative to the data weight
 ICP_LEVER_M = 1.0        # length scale turning the yaw damping into metres
 FIT_NEAR_M = 1.0         # sender anchors this close to mine after the fit should match
 MIN_FITNESS = 0.6        # matched / sender anchors within FIT_NEAR_M of mine
-MAX_JUMP_M = 1.0         # largest accepted change of the correction at the overlap
 MAX_JUMP_YAW = np.radians(10.0)
 
 
@@ -186,6 +191,7 @@ class Registration:
     matched: int        # sender anchors within the final gate of one of mine
     fitness: float      # matched / sender anchors within FIT_NEAR_M of mine
     rmse: float         # point-to-plane RMSE of the matched, planar anchors [m]
+    constraint: float = 1.0  # weaker / stronger eigenvalue of the x, y information (0: slides)
 
 
 def _xy_normals(Q: np.ndarray, tree: cKDTree, at: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -275,7 +281,12 @@ def _score(T, P, Q, tree, normals: _LazyNormals) -> Registration:
     r = np.einsum("ni,ni->n", n, X[matched, :2] - Q[m, :2])
     flat = planar >= 0.5
     rmse = float(np.sqrt(np.mean(r[flat] ** 2))) if flat.any() else np.inf
-    return Registration(T, int(matched.sum()), float(matched.sum() / max(near.sum(), 1)), rmse)
+    # how well the matched normals pin x and y down: one straight wall, or parallel shelf
+    # faces, leave the direction along them free and the fit slides there
+    info = (planar[:, None, None] * n[:, :, None] * n[:, None, :]).sum(axis=0)
+    ev = np.linalg.eigvalsh(info)
+    constraint = float(ev[0] / ev[1]) if ev[1] > 0 else 0.0
+    return Registration(T, int(matched.sum()), float(matched.sum() / max(near.sum(), 1)), rmse, constraint)
 
 
 class FrameAligner:
@@ -320,13 +331,13 @@ class FrameAligner:
         reg = planar_icp(P0, Q)
         self.last[sender] = reg
         if (reg is None or reg.matched < need or reg.fitness < MIN_FITNESS
-                or reg.rmse > self.cfg.align_max_rmse_m):
+                or reg.rmse > self.cfg.align_max_rmse_m or reg.constraint < self.cfg.align_min_constraint):
             return False
         # the jump, measured at the overlap: a small yaw about the far-away frame origin
         # would otherwise read as a large translation
         c = P0[:, :2].mean(axis=0)
         dxy, dyaw = reg.T[:2, :2] @ c + reg.T[:2, 2] - c, se2_params(reg.T)[2]
-        if np.hypot(*dxy) > MAX_JUMP_M or abs(dyaw) > MAX_JUMP_YAW:
+        if np.hypot(*dxy) > self.cfg.align_max_jump_m or abs(dyaw) > MAX_JUMP_YAW:
             return False
         old = self._params.get(sender, np.zeros(3))
         new = se2_params(reg.T @ T0)
