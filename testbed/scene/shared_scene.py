@@ -42,9 +42,10 @@ frames agree, rather than found from scratch: an offset beyond it is never accep
 constraint test (cfg.align_min_constraint: the weaker direction of the x, y information of
 the matched normals against the stronger) is there because, with true poses (ideal
 perception, where every correction should stay 0), registrations that slid along a shelf
-row were accepted without it: robots held teammates' frames up to 0.95 m off (21 of 30 pairs over 0.15 m), and the phantom
-walls this drew closed the way to a target beside the east wall for 100 steps (6 robots,
-seed 2). With it 4 of the 30 pairs are more than 0.15 m off, 0.47 m at worst.
+row were accepted without it: robots held teammates' frames up to 0.95 m off (21 of 30
+pairs over 0.15 m), and the phantom walls this drew closed the way to a target beside the
+east wall for 100 steps (6 robots, seed 2). With it 4 of the 30 pairs are more than 0.15 m
+off, 0.47 m at worst.
 """
 from __future__ import annotations
 
