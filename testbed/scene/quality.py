@@ -69,6 +69,7 @@ def anchor_error_m(points: np.ndarray, layout: Layout, wall_height: float = 2.5)
 
 FIT_SAMPLES = 4000      # anchors used to find the fit (evenly spaced through the scene)
 FIT_TRUNCATE_M = 0.5    # distances beyond this count as this much in the fit (outliers)
+FIT_CELL_M = 0.05       # the fit looks distances up in a field of the true outlines this fine
 
 
 def scene_fit(points: np.ndarray, layout: Layout, wall_height: float = 2.5) -> np.ndarray:
@@ -82,15 +83,32 @@ def scene_fit(points: np.ndarray, layout: Layout, wall_height: float = 2.5) -> n
         return np.zeros(5)
     P = P[np.linspace(0, len(P) - 1, min(len(P), FIT_SAMPLES)).astype(np.int64)]
     c = P[:, :2].mean(axis=0)
-    boxes = obstacle_boxes(layout, wall_height)
+    field, lo = _outline_distance_field(layout)
 
     def cost(q):
-        moved = apply_fit(P, np.array([q[0], q[1], q[2], c[0], c[1]]))
-        return float(np.minimum(surface_distance(moved, boxes), FIT_TRUNCATE_M).mean())
+        # planar distance to the nearest true outline: walls and faces are vertical, so it is
+        # the surface distance but for shelf tops, and a lookup instead of a box test per
+        # anchor (the exact test made the fit cost 2 s a robot)
+        moved = apply_fit(P, np.array([q[0], q[1], q[2], c[0], c[1]]))[:, :2]
+        ij = ((moved - lo) / FIT_CELL_M).T
+        d = ndimage.map_coordinates(field, ij, order=1, mode="nearest")
+        return float(np.minimum(d, FIT_TRUNCATE_M).mean())
 
     q = minimize(cost, np.zeros(3), method="Powell",
                  options={"xtol": 1e-3, "ftol": 1e-5, "maxfev": 600}).x
     return np.array([q[0], q[1], q[2], c[0], c[1]])
+
+
+def _outline_distance_field(layout: Layout) -> tuple[np.ndarray, np.ndarray]:
+    """Distance [m] from each FIT_CELL_M cell to the nearest true outline (obstacle
+    footprints and the boundary), over the world plus a margin, and the field's origin."""
+    margin = 2 * FIT_TRUNCATE_M
+    lo = np.array([-margin, -margin])
+    shape = tuple(int(np.ceil((s + 2 * margin) / FIT_CELL_M)) + 1 for s in layout.size)
+    ij = np.floor((_outline_points(true_outline(layout), FIT_CELL_M / 2) - lo) / FIT_CELL_M).astype(np.int64)
+    free = np.ones(shape, bool)
+    free[ij[:, 0], ij[:, 1]] = False
+    return ndimage.distance_transform_edt(free) * FIT_CELL_M, lo
 
 
 def apply_fit(xyz: np.ndarray, fit: np.ndarray) -> np.ndarray:
