@@ -16,7 +16,7 @@ import math
 
 import numpy as np
 
-from testbed.coordination.grid import OccupancyGrid
+from testbed.coordination.grid import OCCUPIED, OccupancyGrid
 
 RAYS = 24
 
@@ -40,7 +40,7 @@ class SearchedLayer:
                                     y + s * self._fwd + c * self._left], axis=-1))
         inside = grid.inside(i, j)
         i, j = np.clip(i, 0, grid.nx - 1), np.clip(j, 0, grid.ny - 1)
-        blocked = grid.occupied()[i, j] | ~inside
+        blocked = (grid.logodds[i, j] > OCCUPIED) | ~inside   # the view's cells only, not the grid
         # each ray reaches up to (not into) its first blocked cell
         reach = np.where(blocked.any(axis=1), blocked.argmax(axis=1), blocked.shape[1])
         seen = np.arange(blocked.shape[1])[None] < reach[:, None]
