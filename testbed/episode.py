@@ -321,8 +321,10 @@ class Episode:
                 tx, ty, tth = rb.true_pose()
                 true_paths[i].append(tx, ty)
                 est_paths[i].append(*a.pose[:2])
+                sd = np.sqrt(np.clip(np.diag(a.cov), 0.0, None))   # the filter's own belief
                 self.trace.add(step=step, t=t, robot=i, x_true=tx, y_true=ty, yaw_true=tth,
-                               x_est=a.pose[0], y_est=a.pose[1], yaw_est=a.pose[2], state=a.state,
+                               x_est=a.pose[0], y_est=a.pose[1], yaw_est=a.pose[2],
+                               sd_x_est=float(sd[0]), sd_y_est=float(sd[1]), sd_yaw_est=float(sd[2]), state=a.state,
                                target=-1 if a.target is None else a.target,
                                target_truth=self._truth_of(a),
                                carrying=self.carry.carried_by(i) is not None,

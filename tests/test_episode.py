@@ -61,3 +61,16 @@ def test_third_party_urdf_robot_completes(tmp_path):
         "robot.reach_m=0.9"], mode="oracle", robots=1)
     m = run_to_dir(cfg, tmp_path / "husky", plot=False)
     assert m["completed"], m
+
+
+def test_trace_holds_the_filters_pose_spread(tmp_path):
+    import numpy as np
+    import pyarrow.parquet as pq
+
+    spread = {}
+    for mode in ("realistic", "ideal"):
+        cfg = config.load("small", overrides=[f"perception.mode={mode}", "run.max_steps=12"], mode="none", robots=1)
+        run_to_dir(cfg, tmp_path / mode, plot=False)
+        t = pq.read_table(tmp_path / mode / "trace.parquet").to_pydict()
+        spread[mode] = np.array([t["sd_x_est"], t["sd_y_est"], t["sd_yaw_est"]])
+    assert np.all(spread["realistic"][:, -1] > 0) and np.all(spread["ideal"] == 0)   # ideal: the true pose
