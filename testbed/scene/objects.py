@@ -82,8 +82,7 @@ class ObjectTable:
                 return mine
             mine = twin
             if other.id < twin.id:
-                del self.entities[twin.id]
-                self._alias(twin.id, other.id)
+                self._retire(twin.id, other.id)
                 mine.id = other.id
                 self.entities[other.id] = mine
             else:
@@ -110,8 +109,7 @@ class ObjectTable:
         self._fuse_position(keep, (drop.x, drop.y, drop.z), drop.sigma)
         self.set_status(keep, drop.status, drop.claimer, drop.stamp)
         both_gone = keep.id in self.gone and drop.id in self.gone
-        del self.entities[drop.id]
-        self._alias(drop.id, keep.id)
+        self._retire(drop.id, keep.id)
         if not both_gone:      # one of them was just seen, or is still worth a look
             self.gone.discard(keep.id)
         return keep
@@ -148,12 +146,13 @@ class ObjectTable:
         keep.x, keep.y, keep.z, keep.sigma = twin.x, twin.y, twin.z, twin.sigma
         keep.status, keep.claimer = max(e.status, twin.status), twin.claimer
         keep.stamp = max(e.stamp, twin.stamp)
-        del self.entities[drop.id]
-        self._alias(drop.id, keep.id)
+        self._retire(drop.id, keep.id)
         return keep
 
-    def _alias(self, old: int, kept: int) -> None:
-        """Id `old` now names the entity kept under `kept` (what was known absent stays so)."""
+    def _retire(self, old: int, kept: int) -> None:
+        """The entity under id `old` is one with the entity kept under `kept`: it leaves the
+        table, and `old` names `kept` from now on (what was known absent stays so)."""
+        del self.entities[old]
         self.alias[old] = kept
         if old in self.gone:
             self.gone.discard(old)

@@ -35,6 +35,7 @@ import numpy as np
 from scipy import ndimage
 
 from testbed.perception.anchors import surface_distance
+from testbed.scene.shared_scene import apply_se2, se2_about
 from testbed.sim.layout import Layout
 from testbed.types import Entity, Status
 
@@ -72,7 +73,7 @@ FIT_TRUNCATE_M = 0.5    # distances beyond this count as this much in the fit (o
 FIT_CELL_M = 0.05       # the fit looks distances up in a field of the true outlines this fine
 
 
-def scene_fit(points: np.ndarray, layout: Layout, wall_height: float = 2.5) -> np.ndarray:
+def scene_fit(points: np.ndarray, layout: Layout) -> np.ndarray:
     """(dx, dy, dyaw, cx, cy): the planar rigid motion, a rotation by dyaw about (cx, cy)
     followed by (dx, dy), that minimises the anchors' truncated mean distance to the true
     surfaces. Deterministic (Powell from the identity); the identity without anchors."""
@@ -114,16 +115,13 @@ def _outline_distance_field(layout: Layout) -> tuple[np.ndarray, np.ndarray]:
 def apply_fit(xyz: np.ndarray, fit: np.ndarray) -> np.ndarray:
     """Points (N x 2 or N x 3) moved by a scene_fit; z unchanged."""
     out = np.array(xyz, dtype=np.float64, copy=True)
-    dx, dy, th, cx, cy = fit
-    ca, sa = np.cos(th), np.sin(th)
-    x, y = out[:, 0] - cx, out[:, 1] - cy
-    out[:, 0], out[:, 1] = cx + ca * x - sa * y + dx, cy + sa * x + ca * y + dy
+    out[:, :2] = apply_se2(se2_about(fit[:3], fit[3:]), out[:, :2])
     return out
 
 
 def fitted_errors(points, entities, true_targets, layout: Layout, wall_height: float = 2.5) -> dict:
     """anchor_error_fitted_m and object_error_fitted_m of one robot's scene (see above)."""
-    fit = scene_fit(points, layout, wall_height)
+    fit = scene_fit(points, layout)
     ents = list(entities)
     moved = apply_fit(np.array([(e.x, e.y) for e in ents]).reshape(-1, 2), fit)
     ents = [copy.copy(e) for e in ents]

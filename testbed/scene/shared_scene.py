@@ -232,7 +232,7 @@ class _LazyNormals:
         return self.normal[idx], self.planar[idx]
 
 
-def _about(delta: np.ndarray, c: np.ndarray) -> np.ndarray:
+def se2_about(delta: np.ndarray, c: np.ndarray) -> np.ndarray:
     """Rotation by delta[2] about c followed by the translation delta[:2]."""
     T = se2(0.0, 0.0, delta[2])
     T[:2, 2] = c - T[:2, :2] @ c + delta[:2]
@@ -266,7 +266,7 @@ def planar_icp(P: np.ndarray, Q: np.ndarray) -> Registration | None:
         J = np.column_stack([n, n[:, 1] * v[:, 0] - n[:, 0] * v[:, 1]])
         H = J.T @ (w[:, None] * J) + ICP_DAMPING * w.sum() * np.diag([1.0, 1.0, ICP_LEVER_M ** 2])
         delta = -np.linalg.solve(H, J.T @ (w * r))
-        T = _about(delta, c) @ T
+        T = se2_about(delta, c) @ T
         if gate == ICP_GATE_M and np.hypot(*delta[:2]) < 1e-4 and abs(delta[2]) < 1e-5:
             break
     return _score(T, P, Q, tree, normals)
