@@ -56,16 +56,14 @@ class RealisticSensing:
     def __init__(self, robot, episode, index: int, rng: np.random.Generator, detector):
         from testbed.estimation.icp import Localizer
         from testbed.sensors.depth_noise import DepthNoise
-        from testbed.sensors.odometry import WheelOdometry
+        from testbed.sensors.proprioception import Proprioception
         from testbed.sensors.rgb_noise import RgbNoise
 
         cfg = episode.cfg
         self.robot, self.ep, self.cfg = robot, episode, cfg
-        s = robot.spec
         start = np.array(robot.true_pose())   # the start pose is known; from here on, estimated
         r_odom, r_depth, r_rgb = rng.spawn(3)
-        self.odom = WheelOdometry(s.wheel_radius * s.scale, s.track * s.scale, cfg.sensors.encoder_ticks_per_rev,
-                                  cfg.noise, r_odom, pose0=tuple(start))
+        self.motion = Proprioception(cfg, robot, r_odom, start)
         self.loc = Localizer(cfg.estimation, pose0=tuple(start), threads=cfg.run.threads)
         cam = cfg.sensors.camera
         K = episode.camera.K
@@ -75,14 +73,10 @@ class RealisticSensing:
         self.rgb_noise = RgbNoise(cfg.sensors.rgb_noise, cfg.noise.scale, r_rgb)
         self.T_robot_cam = T_robot_camera(robot.cam_x, robot.cam_z)
         self.detector = detector
-        self.last_wheels = np.array(robot.wheel_angles())
         self.track = Rows(2 * len(TRACKS))   # per control tick: x, y of each of TRACKS
 
     def control_tick(self, dt: float):
-        wheels = np.array(self.robot.wheel_angles())
-        dl, dr = wheels - self.last_wheels
-        self.last_wheels = wheels
-        st = self.odom.step(dl, dr, dt)
+        st = self.motion.step(dt)
         self.loc.odom_tick(st.delta, st.cov)
         self._record()
         return tuple(self.loc.pose_ekf), self.loc.cov

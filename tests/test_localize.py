@@ -30,6 +30,15 @@ def test_noiseless_estimate_follows_the_truth():
     assert m["ate_odom_m"] < 0.015 and m["ate_ekf_m"] < 0.015
 
 
+def test_noiseless_gyro_removes_the_turn_slip():
+    # The wheels' contact skids in turns; a gyro sees the true turn (4 mm against 11 mm).
+    s = run_localize("small", seeds=(0,), overrides=["noise.scale=0", "sensors.gyro.enabled=true"],
+                     route_m=ROUTE_M, echo=None)
+    m = s["per_seed"][0]
+    assert m["distance_m"] > 0.85 * ROUTE_M
+    assert m["ate_odom_m"] < 0.007 and m["ate_ekf_m"] < 0.007
+
+
 def test_ekf_not_worse_than_odometry_at_nominal_noise():
     # 40 m: over the first 15 m the odometry has not drifted past ICP's map error yet.
     s = run_localize("small", seeds=(0,), route_m=40.0, echo=None)

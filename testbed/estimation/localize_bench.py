@@ -136,7 +136,7 @@ def run_seed(cfg, route_m: float, threads: int = 1) -> dict:
     from testbed.sensors.camera import RgbdCamera
     from testbed.sensors.camera_model import T_robot_camera, depth_to_points_robot
     from testbed.sensors.depth_noise import DepthNoise
-    from testbed.sensors.odometry import WheelOdometry
+    from testbed.sensors.proprioception import Proprioception
     from testbed.sim import layout as layout_mod
     from testbed.sim.world import SimWorld
 
@@ -148,11 +148,8 @@ def run_seed(cfg, route_m: float, threads: int = 1) -> dict:
         robot = DiffDriveRobot(cfg.robot, world.client, start)
         cam_cfg = cfg.sensors.camera
         camera = RgbdCamera(cam_cfg, world.client)
-        spec = robot.spec
         pose0 = np.array(robot.true_pose())
-        odom = WheelOdometry(spec.wheel_radius * spec.scale, spec.track * spec.scale,
-                             cfg.sensors.encoder_ticks_per_rev, cfg.noise, seeds.robots[0],
-                             pose0=tuple(pose0))
+        motion = Proprioception(cfg, robot, seeds.robots[0], pose0)
         loc = Localizer(cfg.estimation, pose0=tuple(pose0), threads=threads)
         noise = DepthNoise(cfg.sensors.depth_noise, camera.K, cfg.noise.scale, seeds.sensors,
                            min_range_m=cam_cfg.min_range_m, max_range_m=cam_cfg.max_range_m)
@@ -178,7 +175,6 @@ def run_seed(cfg, route_m: float, threads: int = 1) -> dict:
         max_ticks = int(3 * route_m / SPEED / dt) + 600
         track = {k: [pose0.copy()] for k in ("true", "odom", "icp", "ekf")}
         cost = {k: [] for k in STAGES}
-        wheels = np.array(robot.wheel_angles())
         t, next_cam, predict_s = 0.0, cam_period, 0.0
         for _ in range(max_ticks):
             v, w, done = follower.control(robot.true_pose())
@@ -189,9 +185,7 @@ def run_seed(cfg, route_m: float, threads: int = 1) -> dict:
                 robot.actuate(dt / substeps)
                 world.step(1)
             t += dt
-            now = np.array(robot.wheel_angles())
-            st = odom.step(*(now - wheels), dt)
-            wheels = now
+            st = motion.step(dt)
             t0 = time.perf_counter()
             loc.odom_tick(st.delta, st.cov)
             predict_s += time.perf_counter() - t0

@@ -94,8 +94,10 @@ class WheelOdometry:
         self._v_prev = 0.0               # robots start at rest
         self.pose = np.asarray(pose0, dtype=float).copy()
 
-    def step(self, dphi_left: float, dphi_right: float, dt: float) -> OdomStep:
-        """One control tick: true wheel rotation deltas [rad] over dt seconds."""
+    def step(self, dphi_left: float, dphi_right: float, dt: float, heading=None) -> OdomStep:
+        """One control tick: true wheel rotation deltas [rad] over dt seconds. heading: a
+        measured heading increment and its variance (sensors/gyro.py), which then replaces
+        the wheels' (the wheels still give the distance driven)."""
         nz, s, r = self.noise, self.noise.scale, self.r
         dphi = np.array([dphi_left, dphi_right], dtype=float)
 
@@ -120,11 +122,26 @@ class WheelOdometry:
         if s > 0:
             delta = recompose(rot1 + self.rng.normal(0, sd[0]), trans + self.rng.normal(0, sd[1]),
                               rot2 + self.rng.normal(0, sd[2]))
+        var_w = self._wheel_variances(d_wheel, slip_mean)
+        if heading is None:
+            cov = self._covariance(rot1, trans, sd, d_wheel, var_w, delta[2], track_used)
+        else:
+            dth, var_th = heading
+            trans = math.copysign(math.hypot(delta[0], delta[1]), delta[0])
+            delta = recompose(0.5 * dth, trans, 0.5 * dth)   # a chord at half the turn
+            cov = _chord_covariance(trans, dth, sd[1] ** 2 + 0.25 * var_w.sum(), var_th)
         self.pose = compose(self.pose, delta)
-        cov = self._covariance(rot1, trans, sd, d_wheel, delta[2], slip_mean, track_used)
         return OdomStep(delta=delta, pose=self.pose.copy(), cov=cov)
 
-    def _covariance(self, rot1, trans, sd, d_wheel, dth, slip_mean, track_used) -> np.ndarray:
+    def _wheel_variances(self, d_wheel, slip_mean) -> np.ndarray:
+        """Per-wheel variance of the distance rolled [m^2] from radius mismatch and slip.
+        No term for tick quantisation: fractional ticks carry over, so its error is bounded
+        (under one tick) and does not accumulate; per tick it would add up to a random walk
+        that makes a noiseless odometry look uncertain (and the filter follow ICP instead)."""
+        rel_var = (self.noise.wheel_radius_std * self.noise.scale) ** 2 + 2 * slip_mean ** 2
+        return d_wheel ** 2 * rel_var
+
+    def _covariance(self, rot1, trans, sd, d_wheel, var_w, dth, track_used) -> np.ndarray:
         """Alpha-model covariance mapped to (dx, dy, dtheta), plus the wheel-level terms
         (radius mismatch, slip) and the track mismatch. The systematic
         terms are treated as independent per tick: that is all an EKF over (x, y, theta) can
@@ -135,11 +152,6 @@ class WheelOdometry:
         cov = J @ np.diag([sd[1] ** 2, sd[0] ** 2, sd[2] ** 2]) @ J.T
 
         s = self.noise.scale
-        rel_var = (self.noise.wheel_radius_std * s) ** 2 + 2 * slip_mean ** 2
-        # No term for tick quantisation: fractional ticks carry over, so its error is bounded
-        # (under one tick) and does not accumulate; per tick it would add up to a random walk
-        # that makes a noiseless odometry look uncertain (and the filter follow ICP instead).
-        var_w = d_wheel ** 2 * rel_var  # per wheel [m^2]
         b = track_used
         ds = 0.5 * d_wheel.sum()
         Jw = np.array([[0.5, 0.5],
@@ -148,3 +160,11 @@ class WheelOdometry:
         cov += Jw @ np.diag(var_w) @ Jw.T
         cov[2, 2] += (dth * self.noise.track_std * s) ** 2
         return cov + np.eye(3) * 1e-12
+
+
+def _chord_covariance(trans: float, dth: float, var_t: float, var_th: float) -> np.ndarray:
+    """Covariance of (dx, dy, dtheta) = (t cos(th/2), t sin(th/2), th) for independent
+    distance t and heading increment th."""
+    c, sn = math.cos(0.5 * dth), math.sin(0.5 * dth)
+    J = np.array([[c, -0.5 * trans * sn], [sn, 0.5 * trans * c], [0.0, 1.0]])
+    return J @ np.diag([var_t, var_th]) @ J.T + np.eye(3) * 1e-12

@@ -35,11 +35,24 @@ class RgbNoiseConfig(Section):
     light_jitter: float = Field(0.2, ge=0, le=1, description="light direction jitter per episode")
 
 
+class GyroConfig(Section):
+    """A consumer MEMS gyro (Bosch BMI088 class: rate noise 0.014 deg/s/sqrt(Hz)), after a
+    zero-rate calibration at rest and a one-off scale calibration."""
+    enabled: bool = Field(False, description="odometry takes its heading increments from the "
+                          "gyro (translation from the wheels); false: wheel odometry alone")
+    noise_density: float = Field(2.4e-4, ge=0, description="white rate noise [rad/s/sqrt(Hz)]")
+    bias_std: float = Field(1.7e-4, ge=0, description="residual bias per robot [rad/s] "
+                            "(0.01 deg/s)")
+    bias_walk: float = Field(1e-5, ge=0, description="bias random walk [rad/s/sqrt(s)]")
+    scale_std: float = Field(0.002, ge=0, description="relative scale-factor error per robot")
+
+
 class SensorsConfig(Section):
     camera: CameraConfig = CameraConfig()
     depth_noise: DepthNoiseConfig = DepthNoiseConfig()
     rgb_noise: RgbNoiseConfig = RgbNoiseConfig()
     encoder_ticks_per_rev: int = Field(2048, ge=1)
+    gyro: GyroConfig = GyroConfig()
 
 
 class NoiseConfig(Section):
