@@ -20,7 +20,7 @@ class CoordinationConfig(Section):
         4.0, ge=0, description="a frontier inside a teammate's camera view (from the pose in its message "
         "headers) out to this range counts as searched, see coordination/searched.py; 0 turns it off")
     searched_penalty_m: float = Field(
-        10.0, ge=0, description="frontier score penalty [m of path] for a fully searched frontier cluster")
+        30.0, ge=0, description="frontier score penalty [m of path] for a fully searched frontier cluster")
 
 
 class FaultsConfig(Section):
