@@ -151,3 +151,19 @@ def test_heading_bias_state_learns_a_curving_odometry():
     assert ekf.heading_bias == pytest.approx(true_bias, abs=0.005)
     assert abs(wrap_angle(ekf.pose[2] - true[2])) < 0.01
     assert PoseEKF().heading_bias == 0.0
+
+
+def test_consistency_counts_errors_inside_the_filter_bound():
+    from testbed.estimation.ate import consistency
+
+    rng = np.random.default_rng(0)
+    n = 4000
+    P = np.tile(np.diag([0.04, 0.01, 0.0025]), (n, 1, 1))
+    true = np.zeros((n, 3))
+    honest = rng.multivariate_normal(np.zeros(3), P[0], n)
+    c = consistency(true, honest, P)
+    assert c["inside_95_pos"] == pytest.approx(0.95, abs=0.015)
+    assert c["inside_95_heading"] == pytest.approx(0.95, abs=0.015)
+    assert c["nees_pos_median"] == pytest.approx(2 * np.log(2), rel=0.1)   # chi2(2) median
+    sure = consistency(true, 5 * honest, P)       # errors 5x what the filter believes
+    assert sure["inside_95_pos"] < 0.4 and sure["inside_95_heading"] < 0.4

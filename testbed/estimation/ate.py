@@ -30,3 +30,24 @@ def drift_percent(true_xy, est_xy, distance: float | None = None) -> float:
     if d <= 0:
         return float("nan")
     return float(100.0 * np.linalg.norm(t[-1] - e[-1]) / d)
+
+
+CHI2_95 = {1: 3.841, 2: 5.991}   # 95 % points of chi-square with 1 and 2 degrees of freedom
+
+
+def consistency(true_poses, est_poses, covs) -> dict:
+    """Is the filter's covariance honest? Per sample, the normalised estimation error squared
+    (NEES) of position (2 dof, x y against the covariance's 2x2 block) and of heading
+    (1 dof); a consistent filter has mean NEES equal to the degrees of freedom and 95 % of
+    samples inside the chi-square 95 % bound. Over-confident: far fewer inside."""
+    t, e, P = np.asarray(true_poses, float), np.asarray(est_poses, float), np.asarray(covs, float)
+    if len(t) == 0:
+        return {}
+    d = t[:, :2] - e[:, :2]
+    nees_xy = np.einsum("ni,nij,nj->n", d, np.linalg.inv(P[:, :2, :2]), d)
+    dth = (t[:, 2] - e[:, 2] + np.pi) % (2 * np.pi) - np.pi
+    nees_th = dth ** 2 / P[:, 2, 2]
+    return {"nees_pos_median": float(np.median(nees_xy)),
+            "inside_95_pos": float(np.mean(nees_xy <= CHI2_95[2])),
+            "nees_heading_median": float(np.median(nees_th)),
+            "inside_95_heading": float(np.mean(nees_th <= CHI2_95[1]))}

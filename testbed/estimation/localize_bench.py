@@ -130,7 +130,7 @@ class RouteFollower:
 def run_seed(cfg, route_m: float, threads: int = 1) -> dict:
     """Drive the route once in cfg's world with cfg.run.seed; trajectories, metrics, costs."""
     from testbed.episode import Seeds
-    from testbed.estimation.ate import ate_rmse, drift_percent, path_length
+    from testbed.estimation.ate import ate_rmse, consistency, drift_percent, path_length
     from testbed.estimation.icp import Localizer
     from testbed.robot.diffdrive import DiffDriveRobot
     from testbed.sensors.camera import RgbdCamera
@@ -174,6 +174,7 @@ def run_seed(cfg, route_m: float, threads: int = 1) -> dict:
         cam_period = 1.0 / cam_cfg.rate_hz
         max_ticks = int(3 * route_m / SPEED / dt) + 600
         track = {k: [pose0.copy()] for k in ("true", "odom", "icp", "ekf")}
+        covs = [loc.cov]
         cost = {k: [] for k in STAGES}
         t, next_cam, predict_s = 0.0, cam_period, 0.0
         for _ in range(max_ticks):
@@ -212,6 +213,7 @@ def run_seed(cfg, route_m: float, threads: int = 1) -> dict:
             track["odom"].append(loc.pose_odom.copy())
             track["icp"].append(loc.pose_icp.copy())
             track["ekf"].append(loc.pose_ekf.copy())
+            covs.append(loc.cov)
     finally:
         world.close()
 
@@ -232,6 +234,8 @@ def run_seed(cfg, route_m: float, threads: int = 1) -> dict:
         res[f"ate_{k}_m"] = ate_rmse(true, track[k])
         res[f"drift_{k}_pct"] = drift_percent(true, track[k], dist)
         res[f"max_err_{k}_m"] = float(np.max(np.hypot(*(true[:, :2] - track[k][:, :2]).T)))
+    # the first sample is the known start (zero error, near-zero covariance): not scored
+    res.update({f"ekf_{k}": v for k, v in consistency(true[1:], track["ekf"][1:], covs[1:]).items()})
     res["cost_ms"] = {k: float(np.median(v)) if v else float("nan") for k, v in cost.items()}
     res["cost_ms"]["icp+ekf"] = (float(np.median(np.add(cost["icp"], cost["ekf"])))
                                  if cost["icp"] else float("nan"))
@@ -260,7 +264,7 @@ def run_localize(world: str = "warehouse", seeds=(0, 1, 2, 3, 4), overrides=(), 
             echo(f"  seed {seed}: {m['distance_m']:.1f} m, ATE ekf {m['ate_ekf_m']:.3f} "
                  f"odom {m['ate_odom_m']:.3f} icp {m['ate_icp_m']:.3f} m")
 
-    keys = [k for k in per_seed[0] if k.startswith(("ate_", "drift_", "max_err_"))] + ["distance_m"]
+    keys = [k for k in per_seed[0] if k.startswith(("ate_", "drift_", "max_err_", "ekf_"))] + ["distance_m"]
     median = {k: float(np.median([m[k] for m in per_seed])) for k in keys}
     ratios = [m["ate_ekf_m"] / m["ate_odom_m"] if m["ate_odom_m"] > 0 else float("nan")
               for m in per_seed]
@@ -286,17 +290,20 @@ def run_localize(world: str = "warehouse", seeds=(0, 1, 2, 3, 4), overrides=(), 
 def format_table(summary: dict) -> str:
     lines = [f"{'seed':>6} {'dist m':>7} {'ATE ekf':>8} {'ATE odom':>9} {'ATE icp':>8} "
              f"{'ekf/odom':>9} {'drift ekf%':>11} {'drift odom%':>12} {'drift icp%':>11} "
-             f"{'acc/frames':>11} {'degen':>6} {'gated':>6}"]
+             f"{'in95 xy':>8} {'in95 th':>8} {'acc/frames':>11} {'degen':>6} {'gated':>6}"]
 
     def row(name, m, ratio, extra=""):
         return (f"{name:>6} {m['distance_m']:7.1f} {m['ate_ekf_m']:8.3f} {m['ate_odom_m']:9.3f} "
                 f"{m['ate_icp_m']:8.3f} {ratio:9.2f} {m['drift_ekf_pct']:11.2f} "
-                f"{m['drift_odom_pct']:12.2f} {m['drift_icp_pct']:11.2f}{extra}")
+                f"{m['drift_odom_pct']:12.2f} {m['drift_icp_pct']:11.2f} "
+                f"{m['ekf_inside_95_pos']:8.2f} {m['ekf_inside_95_heading']:8.2f}{extra}")
     for m, ratio in zip(summary["per_seed"], summary["ekf_over_odom"]):
         lines.append(row(str(m["seed"]), m, ratio,
                          f" {m['accepted']:>5}/{m['frames']:<5} {m['degenerate']:6d} "
                          f"{m['rejected_gate']:6d}"))
     lines.append(row("median", summary["median"], summary["ekf_over_odom_median"]))
+    lines.append("in95: share of samples where the EKF's error lies inside its own 95 % "
+                 "covariance bound (position, heading); 0.95 is a consistent filter")
     c = summary["cost_ms_median"]
     lines.append(f"per-frame cost, median of {summary['frames']} frames [ms]: "
                  + ", ".join(f"{k} {c[k]:.2f}" for k in STAGES + ("icp+ekf",)))
