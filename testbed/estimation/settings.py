@@ -25,7 +25,7 @@ class EstimationConfig(Section):
         0.05, gt=0, description="below this min/max eigenvalue ratio of the horizontal normal "
         "scatter (point-to-plane information on x, y) a frame is degenerate")
     icp_update: Literal["relative", "absolute"] = Field(
-        "absolute", description="EKF update with the ICP increment between frames (relative, "
+        "relative", description="EKF update with the ICP increment between frames (relative, "
         "stochastic cloning) or with the absolute ICP pose")
     icp_rel_sigma_xy: float = Field(0.02, gt=0, description="std of one ICP increment [m]")
     icp_rel_sigma_theta: float = Field(0.007, gt=0, description="std of one ICP increment [rad]")
