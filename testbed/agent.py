@@ -23,6 +23,9 @@ STUCK_WINDOW_S = 8.0
 STUCK_DIST_M = 0.3
 BACKOFF_S = 1.5
 MISS_LIMIT = 3
+LOOK_M = 2.5              # a known box this near the camera, in view and not hidden, is seen
+LOOK_BEARING = 0.6        # rad either side of the heading (the half field of view is 0.84)
+OCCLUSION_MARGIN_M = 0.3  # an obstacle this much nearer than the box hides it
 UNREACHABLE_LIMIT = 5
 SAFETY_HALF_ANGLE = 0.8   # rad either side of the direction of travel
 SAFETY_STOP_M = 0.12      # free range left before the body touches
@@ -91,6 +94,7 @@ class Agent:
         self.front_clear = np.inf
         self.proximity: np.ndarray | None = None   # free range per ray of the ring, this tick
         self.misses = 0
+        self.misses_of: dict[int, int] = {}   # entity -> frames in a row it should show and did not
         self.unreachable = 0
         self.skip_until: dict[int, float] = {}   # targets this robot passes over for a while
         self.events: list[str] = []     # what happened this step, for the trace
@@ -124,6 +128,7 @@ class Agent:
         if targets is not None and targets.any():
             depth = np.where(targets, np.nan, depth)
         self.front_clear = self.rays.front_clearance(depth, self.cfg.robot.radius + 0.05)
+        depth_with_mates = depth
         if teammates is not None and teammates.any():
             depth = np.where(teammates, np.nan, depth)
         r = self.rays.rays(depth, self.pose)
@@ -133,30 +138,53 @@ class Agent:
             self.touched.add(e.id)
             if new:
                 self.events.append(f"discover:{e.id}")
-        self._check_target_absent(detections)
+        self._check_absent(detections, depth_with_mates)
 
-    def _check_target_absent(self, detections: list[Detection]) -> None:
-        """Close to where my target should be, facing it, and not seeing it: it is gone."""
-        if self.state != "fetch" or self.target is None:
-            return
-        e = self.know.objects.get(self.target)
-        if e is None:
-            return
+    def _check_absent(self, detections: list[Detection], depth: np.ndarray) -> None:
+        """Boxes I know of that this frame should show and does not: near, in view and not
+        hidden (the nearest obstacle in that column is beyond them), with no detection of
+        their label within a metre. After MISS_LIMIT such frames in a row a box is gone:
+        my target (released, the task dropped), or another entity, which is then most often
+        the second report of one box from a drifted frame (the box itself is seen where the
+        other entity is) or a box a teammate has taken. Both are announced as absent, so the
+        team stops going there; a box seen again later comes back (ObjectTable.observe)."""
+        objs = self.know.objects
         x, y, th = self.pose
-        d = math.hypot(e.x - x, e.y - y)
-        bearing = abs(wrap(math.atan2(e.y - y, e.x - x) - th))
-        if d > 2.5 or bearing > 0.6:
-            return
-        if any(det.label == e.label and math.hypot(det.xyz[0] - e.x, det.xyz[1] - e.y) < 1.0
-               for det in detections):
-            self.misses = 0
-            return
-        self.misses += 1
-        if self.misses >= MISS_LIMIT:
-            self.know.objects.gone.add(e.id)
-            self.events.append(f"gone:{e.id}")
+        cx, cy = x + self.rays.cam_x * math.cos(th), y + self.rays.cam_x * math.sin(th)
+        seen_now, hidden = set(), None
+        for e in list(objs.entities.values()):
+            if e.status >= Status.CARRIED or e.id in objs.gone:
+                continue
+            d = math.hypot(e.x - cx, e.y - cy)
+            bearing = wrap(math.atan2(e.y - cy, e.x - cx) - th)
+            if d > LOOK_M or abs(bearing) > LOOK_BEARING:
+                continue
+            if hidden is None:
+                hidden = self.rays.obstacle_range(depth)
+            col = int(np.argmin(np.abs(self.rays.angle - bearing)))
+            if hidden[col] < d - OCCLUSION_MARGIN_M:
+                continue
+            seen_now.add(e.id)
+            if any(det.label == e.label and math.hypot(det.xyz[0] - e.x, det.xyz[1] - e.y) < 1.0
+                   for det in detections):
+                self.misses_of.pop(e.id, None)
+                continue
+            self.misses_of[e.id] = self.misses_of.get(e.id, 0) + 1
+            if self.misses_of[e.id] >= MISS_LIMIT:
+                self._gone(e)
+        # a miss counts only in frames in a row
+        self.misses_of = {i: n for i, n in self.misses_of.items() if i in seen_now}
+
+    def _gone(self, e) -> None:
+        objs = self.know.objects
+        objs.gone.add(e.id)
+        self.misses_of.pop(e.id, None)
+        self.events.append(f"gone:{e.id}")
+        if e.id == self.target:
             self._release(e.id, self.last_t)   # tells the team it is absent (status_message)
             self._drop_task()
+        elif e.claimer < 0:
+            self.status_news.append(e.id)      # absent (talkers.status_message)
 
     # ------------------------------------------------------------------ decisions
 

@@ -68,6 +68,27 @@ class ColumnRays:
         self.angle = np.arctan2(-self.xn[0], 1.0)  # column bearing in the robot frame
 
     def rays(self, depth: np.ndarray, pose: tuple[float, float, float]) -> Rays:
+        horiz, obstacle, floor = self._classify(depth)
+        r_obs = np.where(obstacle, horiz, np.inf).min(axis=0)
+        r_floor = np.where(floor, horiz, 0.0).max(axis=0)
+        hit = r_obs <= self.free_range
+        r = np.where(hit, r_obs, np.minimum(np.maximum(r_floor, np.where(np.isfinite(r_obs), r_obs, 0.0)),
+                                            self.free_range))
+        keep = r > 0.05
+        x, y, th = pose
+        cx, cy = x + self.cam_x * np.cos(th), y + self.cam_x * np.sin(th)
+        a = th + self.angle[keep]
+        ends = np.stack([cx + r[keep] * np.cos(a), cy + r[keep] * np.sin(a)], axis=1)
+        return Rays(origin=np.array([cx, cy]), ends=ends, hit=hit[keep])
+
+    def obstacle_range(self, depth: np.ndarray) -> np.ndarray:
+        """Per column (bearings `angle`), the horizontal range of the nearest obstacle point
+        from the camera, inf where the column sees none: what hides the floor behind it."""
+        horiz, obstacle, _ = self._classify(depth)
+        return np.where(obstacle, horiz, np.inf).min(axis=0)
+
+    def _classify(self, depth: np.ndarray):
+        """Horizontal range of each sampled pixel and whether it is an obstacle or floor."""
         d = depth[:, self.cols]
         valid = np.isfinite(d) & (d > 0)
         dv = np.where(valid, d, 0.0)
@@ -80,17 +101,7 @@ class ColumnRays:
         floor_top = FLOOR_Z + FLOOR_SLOPE * np.nan_to_num(horiz)
         obstacle = valid & (z_robot > floor_top) & (z_robot < OBSTACLE_TOP_Z) & (horiz <= self.max_range)
         floor = valid & (z_robot <= floor_top) & (horiz <= self.max_range)
-        r_obs = np.where(obstacle, horiz, np.inf).min(axis=0)
-        r_floor = np.where(floor, horiz, 0.0).max(axis=0)
-        hit = r_obs <= self.free_range
-        r = np.where(hit, r_obs, np.minimum(np.maximum(r_floor, np.where(np.isfinite(r_obs), r_obs, 0.0)),
-                                            self.free_range))
-        keep = r > 0.05
-        x, y, th = pose
-        cx, cy = x + self.cam_x * np.cos(th), y + self.cam_x * np.sin(th)
-        a = th + self.angle[keep]
-        ends = np.stack([cx + r[keep] * np.cos(a), cy + r[keep] * np.sin(a)], axis=1)
-        return Rays(origin=np.array([cx, cy]), ends=ends, hit=hit[keep])
+        return horiz, obstacle, floor
 
     def front_clearance(self, depth: np.ndarray, half_width: float) -> float:
         """Distance to the nearest obstacle point in the corridor straight ahead."""

@@ -86,9 +86,8 @@ class Fusion:
         objs = self.agent.know.objects
         x, y = self._xy(m.header.robot_id, (m.x, m.y))[0]
         e = Entity(m.entity_id, m.label, x, y, m.z, 0.0, 0.3, m.status, m.robot_id, m.stamp)
-        merged = objs.merge(e)
-        if m.absent:   # the teammate looked and it is not there: do not go and look again
-            objs.gone.add(merged.id)
+        # absent: the teammate looked and it is not there, so do not go and look again
+        merged = objs.mark_absent(e) if m.absent else objs.merge(e)
         self.talker.heard([merged])
 
     def _semantic(self, m: SemanticUpdate) -> None:

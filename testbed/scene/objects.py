@@ -114,6 +114,18 @@ class ObjectTable:
             self.gone.discard(keep.id)
         return keep
 
+    def mark_absent(self, other: Entity) -> Entity:
+        """A teammate looked where its entity `other` should be and did not find it. Only that
+        entity is marked gone: no twin test and no coalescing, which could fold the news into
+        a box that is really there (the absent one is often a drifted copy of it)."""
+        mine = self.get(other.id)
+        if mine is None:
+            mine = self.entities[other.id] = copy.copy(other)
+        else:
+            self.set_status(mine, other.status, other.claimer, other.stamp)
+        self.gone.add(mine.id)
+        return mine
+
     def set_status(self, e: Entity, status: Status, claimer: int, stamp: float) -> bool:
         """Monotone status merge; returns True if anything changed."""
         if status > e.status:
