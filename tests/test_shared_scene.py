@@ -219,3 +219,18 @@ def test_a_single_wall_is_not_enough_to_correct_a_frame():
     assert not any(align(scene.aligner, 1, P, scene.own_anchors()[0]))
     assert scene.aligner.last[1].constraint < scene.cfg.align_min_constraint
     np.testing.assert_array_equal(scene.aligner.transform(1), np.eye(3))
+
+def test_a_correction_the_pose_covariances_rule_out_is_refused(clouds):
+    _, mine, theirs, _ = clouds
+    T_true = offset(0.4, -0.3, 4.0, np.array([19.0, 10.0]))
+    P = to_frame(T_true, theirs[0])
+    sure = own_scene(mine)          # both robots believe themselves to within 2 cm
+    assert not any(sure.aligner.update(1, P, sure.own_anchors()[0], np.eye(2) * 0.02 ** 2)
+                   for _ in range(3))
+    assert sure.aligner.correction(1) == (0.0, 0.0, 0.0)
+    unsure = own_scene(mine)        # 0.5 m each: a 0.5 m offset is plausible
+    acc = [unsure.aligner.update(1, P, unsure.own_anchors()[0], np.eye(2) * 2 * 0.5 ** 2)
+           for _ in range(8)]
+    assert all(acc)
+    d, _ = pose_error(unsure.aligner.transform(1), T_true, np.array([19.0, 10.0]))
+    assert d < 0.05

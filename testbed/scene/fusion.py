@@ -41,7 +41,8 @@ class Fusion:
         if isinstance(msg, SemanticUpdate) and msg.anchors is not None and a.know.scene is not None \
                 and len(msg.anchors.points):
             # register first, so everything else in this message uses the new correction
-            a.know.scene.receive_anchors(sender, msg.anchors.points, msg.anchors.conf, t)
+            prior = np.asarray(h.cov)[:2, :2] + np.asarray(a.cov)[:2, :2]
+            a.know.scene.receive_anchors(sender, msg.anchors.points, msg.anchors.conf, t, prior)
         hx, hy = self._xy(sender, (h.x, h.y))[0]
         mate = a.know.teammates.get(sender)
         if mate is None:

@@ -21,3 +21,10 @@ class SceneConfig(Section):
     align_min_constraint: float = Field(
         0.1, ge=0, le=1, description="least ratio of the weaker to the stronger x, y information of a "
         "registration's matched normals (0: a single direction of walls, free to slide along them)")
+    align_gate_chi2: float = Field(
+        9.21, ge=0, description="refuse a frame correction whose offset at the overlap is further "
+        "than this (squared Mahalanobis, chi2 2 dof 99 %) from zero under both robots' position "
+        "covariances (the sender's header and mine: all frames agree at the start); 0 turns it off")
+    align_gate_floor_m: float = Field(
+        0.1, gt=0, description="std added to that covariance: registration error and the time between "
+        "the two robots' views of the overlap")

@@ -303,17 +303,19 @@ class FrameAligner:
 
     # ------------------------------------------------------------------ estimate
 
-    def update(self, sender: int, sender_points: np.ndarray, my_points: np.ndarray) -> bool:
+    def update(self, sender: int, sender_points: np.ndarray, my_points: np.ndarray,
+               prior_cov=None) -> bool:
         """Register the sender's anchors (its frame) against mine (my frame); True when the
-        registration was accepted and blended into the correction."""
+        registration was accepted and blended into the correction. prior_cov: the 2x2 sum of
+        both robots' position covariances, which bounds how far apart the frames can be."""
         if not self.cfg.align:
             return False
-        ok = self._register(sender, sender_points, my_points)
+        ok = self._register(sender, sender_points, my_points, prior_cov)
         counter = self.accepted if ok else self.rejected
         counter[sender] = counter.get(sender, 0) + 1
         return ok
 
-    def _register(self, sender, sender_points, my_points) -> bool:
+    def _register(self, sender, sender_points, my_points, prior_cov=None) -> bool:
         P = np.asarray(sender_points, dtype=np.float64).reshape(-1, 3)
         Q = np.asarray(my_points, dtype=np.float64).reshape(-1, 3)
         need = self.cfg.align_min_overlap
@@ -340,13 +342,28 @@ class FrameAligner:
         dxy, dyaw = reg.T[:2, :2] @ c + reg.T[:2, 2] - c, se2_params(reg.T)[2]
         if np.hypot(*dxy) > self.cfg.align_max_jump_m or abs(dyaw) > MAX_JUMP_YAW:
             return False
+        total = reg.T @ T0
+        if prior_cov is not None and not self._plausible(total, c, prior_cov):
+            return False
         old = self._params.get(sender, np.zeros(3))
-        new = se2_params(reg.T @ T0)
+        new = se2_params(total)
         step = np.r_[new[:2] - old[:2], _wrap(new[2] - old[2])]
         blended = old + self.cfg.align_gain * step
         blended[2] = _wrap(blended[2])
         self._params[sender] = blended
         return True
+
+    def _plausible(self, T: np.ndarray, at: np.ndarray, prior_cov) -> bool:
+        """Could the two frames be this far apart at the overlap `at`? Both start as the true
+        frame, so their offset there is about as spread as both robots' position errors. A
+        registration that slid along shelf rows (parallel walls fit at several offsets)
+        claims an offset that confident robots cannot have."""
+        gate = self.cfg.align_gate_chi2
+        if gate <= 0:
+            return True
+        d = apply_se2(T, at[None])[0] - at
+        S = np.asarray(prior_cov, float)[:2, :2] + np.eye(2) * self.cfg.align_gate_floor_m ** 2
+        return float(d @ np.linalg.solve(S, d)) <= gate
 
     # ------------------------------------------------------------------ use
 
@@ -395,14 +412,16 @@ class SharedScene:
         """A teammate's anchors, already in this robot's frame."""
         self._all.add(points, conf)
 
-    def receive_anchors(self, sender: int, points: np.ndarray, conf: np.ndarray, t: float = 0.0) -> bool:
+    def receive_anchors(self, sender: int, points: np.ndarray, conf: np.ndarray, t: float = 0.0,
+                        prior_cov=None) -> bool:
         """A teammate's anchors in *its* frame: update the correction from them (at most every
         cfg.align_period_s per sender: frames drift slowly, registration is not free), then
-        fuse them under it. Returns whether a registration was made and accepted."""
+        fuse them under it. prior_cov: both robots' position covariances summed (2x2).
+        Returns whether a registration was made and accepted."""
         accepted = False
         if t - self._last_align.get(sender, -np.inf) >= self.cfg.align_period_s:
             self._last_align[sender] = t
-            accepted = self.aligner.update(sender, points, self._own.points()[0])
+            accepted = self.aligner.update(sender, points, self._own.points()[0], prior_cov)
         self.add_anchors(self.aligner.apply_xyz(sender, points), conf, sender)
         return accepted
 
