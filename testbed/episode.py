@@ -204,7 +204,8 @@ class Episode:
         searched = None
         if cfg.run.mode != "oracle" and cfg.coordination.searched_range_m > 0:   # oracle: one map
             searched = SearchedLayer(grid, self.camera.K.hfov, cfg.coordination.searched_range_m)
-        return Knowledge(grid, ObjectTable(owner, cfg.scene.object_gate_m), searched=searched)
+        return Knowledge(grid, ObjectTable(owner, cfg.scene.object_gate_m, cfg.scene.object_gate_sigmas,
+                                                  cfg.scene.object_gate_max_m), searched=searched)
 
     def _make_agents(self) -> list[Agent]:
         cfg = self.cfg

@@ -86,3 +86,48 @@ def test_a_load_is_not_folded_into_another_box():
     far, _ = t.observe("green", (6.2, 5.0, 0.1), 0.1, 11.0)
     t.observe("green", (5.9, 5.0, 0.1), 0.1, 12.0)            # fused towards the load
     assert len(t.entities) == 2 and t.entities[3 << 16].status == Status.CARRIED
+
+
+def _report(robot, track, x, sigma):
+    return Entity((robot << 16) | track, "red", x, 5.0, 0.1, 0.0, sigma)
+
+
+def test_reports_from_unsure_frames_associate_over_a_wider_gate():
+    unsure = ObjectTable(0, 1.0, gate_sigmas=2.0, gate_max_m=2.0)
+    unsure.observe("red", (5.0, 5.0, 0.1), 0.6, 0.0)              # mine, my pose +-0.6 m
+    kept = unsure.merge(_report(1, 0, 6.5, 0.6))                   # 1.5 m off, its pose +-0.6 m
+    assert len(unsure.entities) == 1 and kept.id == 0              # 2 x 0.85 m > 1.5 m: one box
+    sure = ObjectTable(0, 1.0, gate_sigmas=2.0, gate_max_m=2.0)
+    sure.observe("red", (5.0, 5.0, 0.1), 0.05, 0.0)
+    sure.merge(_report(1, 0, 6.5, 0.05))                           # confident frames: two boxes
+    assert len(sure.entities) == 2
+    capped = ObjectTable(0, 1.0, gate_sigmas=2.0, gate_max_m=2.0)
+    capped.observe("red", (5.0, 5.0, 0.1), 3.0, 0.0)
+    capped.merge(_report(1, 0, 7.5, 3.0))                          # never wider than gate_max_m
+    assert len(capped.entities) == 2
+
+
+def test_one_robot_s_own_entities_keep_the_fixed_gate():
+    t = ObjectTable(0, 1.0, gate_sigmas=2.0, gate_max_m=2.0)
+    t.observe("red", (5.0, 5.0, 0.1), 0.8, 0.0)
+    t.observe("red", (6.5, 5.0, 0.1), 0.8, 1.0)                    # one frame: its offset is shared
+    assert len(t.entities) == 2
+    t.merge(_report(1, 0, 5.2, 0.05))                             # a teammate's report of the first
+    assert len(t.entities) == 2
+
+
+def test_frame_spread_is_both_pose_errors_along_the_worst_direction():
+    import numpy as np
+
+    from testbed.scene.fusion import frame_spread
+
+    assert frame_spread(np.zeros((3, 3)), np.zeros((3, 3))) == 0.0
+    a, b = np.diag([0.09, 0.01, 0.0]), np.diag([0.16, 0.04, 0.0])
+    assert abs(frame_spread(a, b) - 0.5) < 1e-12          # sqrt(0.09 + 0.16)
+
+
+def test_my_own_sighting_outweighs_a_report_from_an_unsure_frame():
+    t = ObjectTable(0, 1.0, gate_sigmas=2.0, gate_max_m=2.0)
+    mine, _ = t.observe("red", (5.0, 5.0, 0.1), 0.07, 0.0)
+    t.merge(_report(1, 0, 6.4, 1.0))                      # 1.4 m off, frames +-1 m apart
+    assert len(t.entities) == 1 and abs(t.get(mine.id).x - 5.0) < 0.01

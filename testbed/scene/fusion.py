@@ -16,6 +16,13 @@ from testbed.types import Entity, Status
 EDGE_FREE_RANGE_M = 6.0
 
 
+def frame_spread(sender_cov, my_cov) -> float:
+    """Std [m] of the offset between a sender's estimated frame and mine, along its worst
+    direction: both start as the true frame, so it is both position errors together."""
+    S = np.asarray(sender_cov, float)[:2, :2] + np.asarray(my_cov, float)[:2, :2]
+    return float(np.sqrt(max(np.linalg.eigvalsh(S)[-1], 0.0)))
+
+
 def edge_cells_world(edges) -> np.ndarray:
     r, c = np.nonzero(edges.mask)
     return np.stack([edges.origin_x + (c + 0.5) * edges.cell_m, edges.origin_y + (r + 0.5) * edges.cell_m], axis=1)
@@ -95,7 +102,8 @@ class Fusion:
         a = self.agent
         sender = m.header.robot_id
         scene = a.know.scene
-        merged = [a.know.objects.merge(self._entity_in_my_frame(sender, e)) for e in m.objects]
+        spread = frame_spread(m.header.cov, a.cov)
+        merged = [a.know.objects.merge(self._entity_in_my_frame(sender, e, spread)) for e in m.objects]
         if merged:
             self.talker.heard(merged)
         grid = a.know.grid
@@ -118,13 +126,15 @@ class Fusion:
             if band.any():
                 grid.mark_occupied(p[band, :2], weight=0.5)
 
-    def _entity_in_my_frame(self, sender: int, e: Entity) -> Entity:
+    def _entity_in_my_frame(self, sender: int, e: Entity, spread: float = 0.0) -> Entity:
+        """A teammate's entity placed in my frame; its sigma grows by how far apart our
+        frames may be (spread), so that my own sightings outweigh it in my map and the
+        object gate between frames widens by it."""
         scene = self.agent.know.scene
-        if scene is None:
-            return e
-        x, y = scene.aligner.apply_xy(sender, np.array([[e.x, e.y]]))[0]
-        return Entity(e.id, e.label, float(x), float(y), e.z, float(scene.aligner.apply_yaw(sender, e.theta)),
-                      e.sigma, e.status, e.claimer, e.stamp)
+        x, y = (e.x, e.y) if scene is None else scene.aligner.apply_xy(sender, np.array([[e.x, e.y]]))[0]
+        theta = e.theta if scene is None else float(scene.aligner.apply_yaw(sender, e.theta))
+        return Entity(e.id, e.label, float(x), float(y), e.z, theta,
+                      float(np.hypot(e.sigma, spread)), e.status, e.claimer, e.stamp)
 
     def _raw(self, m: RawPayload, t: float) -> None:
         if m.depth_mm is None:

@@ -17,10 +17,22 @@ def _claim_wins(new: Entity, old: Entity) -> bool:
     return (new.stamp, new.claimer) < (old.stamp, old.claimer)
 
 
+def discoverer(eid: int) -> int:
+    """The robot whose frame an entity was first placed in (ids are robot << 16 | track)."""
+    return eid >> 16
+
+
 class ObjectTable:
-    def __init__(self, owner: int, gate_m: float):
+    """gate_m: same label within this is one object. Between entities first seen by different
+    robots (so placed from different estimated frames), the gate widens to gate_sigmas times
+    their combined position sigma (which includes each observer's pose uncertainty), up to
+    gate_max_m: two drifted reports of one box can lie further apart than gate_m."""
+
+    def __init__(self, owner: int, gate_m: float, gate_sigmas: float = 0.0, gate_max_m: float | None = None):
         self.owner = owner
         self.gate = gate_m
+        self.gate_sigmas = gate_sigmas
+        self.gate_max = gate_m if gate_max_m is None else max(gate_m, gate_max_m)
         self.entities: dict[int, Entity] = {}
         self._next = 0
         self.gone: set[int] = set()      # entities this robot saw to be absent
@@ -31,8 +43,12 @@ class ObjectTable:
             eid = self.alias[eid]
         return self.entities.get(eid)
 
-    def _nearest(self, label: str, xyz, exclude=(), gate: float | None = None) -> Entity | None:
-        best, best_d = None, self.gate if gate is None else gate
+    def _nearest(self, label: str, xyz, exclude=(), gate: float | None = None,
+                 like: Entity | None = None) -> Entity | None:
+        """The nearest entity of `label` within the gate of xyz. like: the entity xyz stands
+        for, when it is one; across frames the gate then widens by both sigmas."""
+        best, best_score = None, np.inf
+        base = self.gate if gate is None else gate
         # carried entities keep the place they were picked up from, where no other target of
         # their label lies (targets are placed more than a gate apart): a box seen there is the
         # same one, dropped or never picked up; delivered ones are in the depot
@@ -40,9 +56,15 @@ class ObjectTable:
             if e.label != label or e.id in exclude or e.status >= Status.DELIVERED:
                 continue
             d = float(np.hypot(e.x - xyz[0], e.y - xyz[1]))
-            if d <= best_d:
-                best, best_d = e, d
+            g = self._gate(e, like, base)
+            if d <= g and d / g < best_score:
+                best, best_score = e, d / g
         return best
+
+    def _gate(self, e: Entity, like: Entity | None, base: float) -> float:
+        if like is None or self.gate_sigmas <= 0 or discoverer(e.id) == discoverer(like.id):
+            return base
+        return max(base, min(self.gate_sigmas * float(np.hypot(e.sigma, like.sigma)), self.gate_max))
 
     def observe(self, label: str, xyz, sigma: float, t: float) -> tuple[Entity, bool]:
         """Fuse one own detection; returns (entity, is_new)."""
@@ -75,7 +97,7 @@ class ObjectTable:
         (found by label and gate) is kept under the lower id; the other becomes an alias."""
         mine = self.get(other.id)
         if mine is None:
-            twin = self._nearest(other.label, (other.x, other.y, other.z))
+            twin = self._nearest(other.label, (other.x, other.y, other.z), like=other)
             if twin is None:
                 mine = copy.copy(other)
                 self.entities[other.id] = mine
@@ -102,7 +124,7 @@ class ObjectTable:
         that box if the two were different targets."""
         if e.status >= Status.CARRIED:
             return e
-        twin = self._nearest(e.label, (e.x, e.y, e.z), exclude={e.id})
+        twin = self._nearest(e.label, (e.x, e.y, e.z), exclude={e.id}, like=e)
         if twin is None or twin.status >= Status.CARRIED:
             return e
         keep, drop = (e, twin) if e.id < twin.id else (twin, e)

@@ -9,6 +9,10 @@ class SceneConfig(Section):
     voxel_m: float = Field(0.2, gt=0, description="anchor fusion voxel")
     max_anchors: int = Field(20000, ge=100)
     object_gate_m: float = Field(1.0, gt=0, description="epsilon_o: same label within this is one object")
+    object_gate_sigmas: float = Field(
+        2.0, ge=0, description="between entities first placed by different robots, the gate widens to "
+        "this many combined position sigmas (each includes its observer's pose uncertainty); 0: fixed gate")
+    object_gate_max_m: float = Field(2.0, gt=0, description="the widest that gate gets")
     edge_cell_m: float = Field(0.05, gt=0, description="cell of the shared BEV edge layer")
     align_min_overlap: int = Field(40, ge=3, description="matched anchors needed to accept a frame correction")
     align_max_rmse_m: float = Field(0.08, gt=0, description="max point-to-plane RMSE of an accepted registration")
