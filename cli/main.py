@@ -146,14 +146,16 @@ def print_sweep(summary: dict) -> None:
 @click.option("--executor", type=click.Choice(["local", "ray"]), default="local")
 @click.option("--address", default=None, help="Ray cluster address (default: start a local Ray)")
 @click.option("--seeds", type=click.IntRange(min=1), default=None, help="use seeds 0..N-1 instead of the spec's")
-def sweep(spec, preset, out, workers, executor, address, seeds):
+@click.option("--allow-other-code", is_flag=True, help="resume a folder whose finished runs other code made")
+def sweep(spec, preset, out, workers, executor, address, seeds, allow_other_code):
     """Run a parameter sweep from a SPEC YAML or a --preset; rerun to resume."""
     from testbed.experiments import sweep as sw
 
     if (spec is None) == (preset is None):
         raise UserError("give a sweep SPEC file or --preset NAME (one of them)")
     s = sw.with_seeds(sw.preset(preset) if preset else sw.load_spec(spec), seeds)
-    summary = sw.run_sweep(s, Path(out or f"sweeps/{s.name}"), workers=workers, executor=executor, address=address)
+    summary = sw.run_sweep(s, Path(out or f"sweeps/{s.name}"), workers=workers, executor=executor, address=address,
+                           allow_other_code=allow_other_code)
     print_sweep(summary)
     if summary["failed"]:
         fail(f"{summary['failed']} of {summary['runs']} runs failed (status=failed in results.parquet)", 1)
@@ -175,11 +177,13 @@ def report(dirs, out):
 @click.option("--seeds", type=click.IntRange(min=1), default=None, help="seeds 0..N-1 (default 0, 1, 2)")
 @click.option("--perception", type=click.Choice(["ideal", "realistic"]), default="ideal", show_default=True,
               help="ideal: true pose, as the paper's robots; realistic: estimated pose, noisy sensing")
-def reproduce(out, workers, seeds, perception):
+@click.option("--allow-other-code", is_flag=True, help="resume a folder whose finished runs other code made")
+def reproduce(out, workers, seeds, perception, allow_other_code):
     """Run the paper's comparison (warehouse, 4 and 6 robots, semantic vs raw) and report it."""
     from testbed.experiments.reproduce import reproduce as run_paper
 
-    summary, page, table = run_paper(out, workers=workers, seeds=seeds, perception=perception)
+    summary, page, table = run_paper(out, workers=workers, seeds=seeds, perception=perception,
+                                     allow_other_code=allow_other_code)
     print_sweep(summary)
     click.echo(f"  report   {page}\n\n{table}")
 

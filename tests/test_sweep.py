@@ -88,6 +88,21 @@ def test_rerun_skips_finished(local):
     assert {p: p.stat().st_mtime_ns for p in out.glob("runs/*/metrics.json")} == before
 
 
+def test_a_folder_made_by_other_code_is_refused(local, tmp_path):
+    import shutil
+
+    src, _ = local
+    out = tmp_path / "copy"
+    shutil.copytree(src, out)
+    meta = json.loads((out / "meta.json").read_text())
+    assert meta["code_fingerprint"] == sw.code_fingerprint(sw.parse_spec(SPEC).world_path)
+    (out / "meta.json").write_text(json.dumps({**meta, "code_fingerprint": "0" * 16}))
+    with pytest.raises(ConfigError, match="other code"):
+        sw.run_sweep(sw.parse_spec(SPEC), out, workers=2, progress=False)
+    again = sw.run_sweep(sw.parse_spec(SPEC), out, workers=2, progress=False, allow_other_code=True)
+    assert again["skipped"] == 8
+
+
 def test_killed_sweep_resumes_without_redoing(tmp_path):
     spec = tmp_path / "spec.yaml"
     spec.write_text(yaml.safe_dump({**SPEC, "grid": {"mode": ["oracle", "none"]}}))

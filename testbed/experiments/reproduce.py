@@ -14,14 +14,15 @@ from testbed.experiments import sweep
 
 
 def reproduce(out: str | Path, workers: int | None = None, seeds: int | None = None,
-              progress: bool = True, perception: str = "ideal") -> tuple[dict, Path, str]:
+              progress: bool = True, perception: str = "ideal",
+              allow_other_code: bool = False) -> tuple[dict, Path, str]:
     """Returns the sweep summary, the report page and the side-by-side table as text."""
     from testbed.report import figures, html
 
     spec = sweep.with_seeds(sweep.preset("paper"), seeds)
     spec = dataclasses.replace(spec, base={**spec.base, "perception.mode": perception})
     out = Path(out)
-    summary = sweep.run_sweep(spec, out, workers=workers, progress=progress)
+    summary = sweep.run_sweep(spec, out, workers=workers, progress=progress, allow_other_code=allow_other_code)
     page = html.build([out], out / "report")
     rows, _ = html.load_rows([out])
     return summary, page, figures.paper_table_text(rows)

@@ -312,6 +312,40 @@ def package_meta() -> dict:
     return {"package": "testbed", "version": ver, "git_commit": commit}
 
 
+FINGERPRINTED = (".py", ".yaml", ".urdf", ".pth", ".pt")
+
+
+def code_fingerprint(world_path: str | Path | None = None) -> str:
+    """sha1 of what decides a run's results besides its parameters: the package's sources,
+    shipped worlds, robots and weights, and the sweep's world file. A run's id hashes its
+    parameters only, so without this a rerun into an old folder would keep results made by
+    other code and call them done."""
+    root = Path(__file__).resolve().parents[1]
+    h = hashlib.sha1()
+    files = sorted(f for f in root.rglob("*") if f.suffix in FINGERPRINTED and "__pycache__" not in f.parts)
+    if world_path is not None and Path(world_path).is_file():
+        files.append(Path(world_path))
+    for f in files:
+        h.update(str(f.relative_to(root) if f.is_relative_to(root) else f.name).encode())
+        h.update(f.read_bytes())
+    return h.hexdigest()[:16]
+
+
+def _check_same_code(out: Path, fingerprint: str, allow_other_code: bool) -> None:
+    """Refuse to resume a folder whose finished runs were made by other code."""
+    meta = out / "meta.json"
+    if allow_other_code or not meta.is_file():
+        return
+    try:
+        old = json.loads(meta.read_text()).get("code_fingerprint")
+    except (OSError, ValueError):
+        return
+    finished = any(run_status(d) == "ok" for d in (out / "runs").iterdir()) if (out / "runs").is_dir() else False
+    if old != fingerprint and finished:   # None: made before fingerprints were recorded
+        raise ConfigError(f"{out} holds runs made by other code (code {old or 'unrecorded'}, now {fingerprint}): "
+                          "give a new --out, or --allow-other-code to keep them and run only the missing ones")
+
+
 class _Progress:
     """A tqdm bar of runs (done, failed, time left) on a terminal; silent otherwise."""
 
@@ -344,15 +378,20 @@ def collect(out: Path, pts: list[Point]) -> list[dict]:
 
 
 def run_sweep(spec: Spec, out: str | Path, workers: int | None = None, executor: str = "local",
-              address: str | None = None, progress: bool = True, plot: bool = True) -> dict:
-    """Validate every run, then run those without metrics.json; returns counts and the rows."""
+              address: str | None = None, progress: bool = True, plot: bool = True,
+              allow_other_code: bool = False) -> dict:
+    """Validate every run, then run those without metrics.json; returns counts and the rows.
+    A folder whose finished runs were made by other code is refused unless allow_other_code."""
     if executor not in EXECUTORS:
         raise ConfigError(f"unknown executor '{executor}' (expected {', '.join(EXECUTORS)})")
     pts = check(spec)
     out = Path(out).resolve()
+    fingerprint = code_fingerprint(spec.world_path)
+    _check_same_code(out, fingerprint, allow_other_code)
     (out / "runs").mkdir(parents=True, exist_ok=True)
     write_atomic(out / "sweep.yaml", yaml.safe_dump(spec.resolved(), sort_keys=False))
-    write_json(out / "meta.json", {**package_meta(), "date": _dt.datetime.now(_dt.timezone.utc).isoformat(),
+    write_json(out / "meta.json", {**package_meta(), "code_fingerprint": fingerprint,
+                                   "date": _dt.datetime.now(_dt.timezone.utc).isoformat(),
                                    "executor": executor, "workers": workers, "address": address,
                                    "name": spec.name, "runs": len(pts)})
     todo = [{"id": p.id, "dir": str(out / "runs" / p.id), "world": spec.world_path,
