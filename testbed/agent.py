@@ -146,8 +146,9 @@ class Agent:
         their label within a metre. After MISS_LIMIT such frames in a row a box is gone:
         my target (released, the task dropped), or another entity, which is then most often
         the second report of one box from a drifted frame (the box itself is seen where the
-        other entity is) or a box a teammate has taken. Both are announced as absent, so the
-        team stops going there; a box seen again later comes back (ObjectTable.observe)."""
+        other entity is) or a box a teammate has taken. Unless a teammate claims it, it is
+        announced as absent, so the team stops going there; a box seen again later comes
+        back (ObjectTable.observe)."""
         objs = self.know.objects
         x, y, th = self.pose
         cx, cy = x + self.rays.cam_x * math.cos(th), y + self.rays.cam_x * math.sin(th)

@@ -25,8 +25,9 @@ def discoverer(eid: int) -> int:
 class ObjectTable:
     """gate_m: same label within this is one object. Between entities first seen by different
     robots (so placed from different estimated frames), the gate widens to gate_sigmas times
-    their combined position sigma (which includes each observer's pose uncertainty), up to
-    gate_max_m: two drifted reports of one box can lie further apart than gate_m."""
+    their combined position sigma, up to gate_max_m: two drifted reports of one box can lie
+    further apart than gate_m. A teammate's report carries the spread between its frame and
+    mine in its sigma (Fusion.frame_spread); my own sightings carry the detector's only."""
 
     def __init__(self, owner: int, gate_m: float, gate_sigmas: float = 0.0, gate_max_m: float | None = None):
         self.owner = owner
