@@ -16,11 +16,15 @@ from testbed.types import Entity, Status
 EDGE_FREE_RANGE_M = 6.0
 
 
+def frame_offset_cov(sender_cov, my_cov) -> np.ndarray:
+    """2x2 covariance of the offset between a sender's estimated frame and mine: both start
+    as the true frame, so it is both position errors together."""
+    return np.asarray(sender_cov, float)[:2, :2] + np.asarray(my_cov, float)[:2, :2]
+
+
 def frame_spread(sender_cov, my_cov) -> float:
-    """Std [m] of the offset between a sender's estimated frame and mine, along its worst
-    direction: both start as the true frame, so it is both position errors together."""
-    S = np.asarray(sender_cov, float)[:2, :2] + np.asarray(my_cov, float)[:2, :2]
-    return float(np.sqrt(max(np.linalg.eigvalsh(S)[-1], 0.0)))
+    """Std [m] of that offset along its worst direction."""
+    return float(np.sqrt(max(np.linalg.eigvalsh(frame_offset_cov(sender_cov, my_cov))[-1], 0.0)))
 
 
 def edge_cells_world(edges) -> np.ndarray:
@@ -48,8 +52,8 @@ class Fusion:
         if isinstance(msg, SemanticUpdate) and msg.anchors is not None and a.know.scene is not None \
                 and len(msg.anchors.points):
             # register first, so everything else in this message uses the new correction
-            prior = np.asarray(h.cov)[:2, :2] + np.asarray(a.cov)[:2, :2]
-            a.know.scene.receive_anchors(sender, msg.anchors.points, msg.anchors.conf, t, prior)
+            a.know.scene.receive_anchors(sender, msg.anchors.points, msg.anchors.conf, t,
+                                         frame_offset_cov(h.cov, a.cov))
         hx, hy = self._xy(sender, (h.x, h.y))[0]
         mate = a.know.teammates.get(sender)
         if mate is None:
