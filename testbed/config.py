@@ -78,6 +78,8 @@ class Pose2D(Section):
 
 class RatesConfig(Section):
     physics_hz: float = Field(120.0, ge=10)
+    physics_solver_iterations: int = Field(
+        10, ge=1, le=1000, description="constraint solver iterations per physics step (more: less wheel creep)")
     control_hz: float = Field(10.0, gt=0)
     step_s: float = Field(1.0, gt=0, description="decision and communication step")
 

@@ -166,7 +166,8 @@ class Episode:
         n = cfg.run.robots
         self.seeds = Seeds.split(cfg.run.seed, n)
         self.layout = layout_mod.generate(cfg.world, n, self.seeds.world)
-        self.world = SimWorld(cfg.world, self.layout, cfg.rates.physics_hz)
+        self.world = SimWorld(cfg.world, self.layout, cfg.rates.physics_hz,
+                           solver_iterations=cfg.rates.physics_solver_iterations)
         self.robots = [DiffDriveRobot(cfg.robot, self.world.client, s) for s in self.layout.starts]
         self.camera = RgbdCamera(cfg.sensors.camera, self.world.client)
         self.carry = Carry(self.world, self.robots, cfg.world.targets.size)

@@ -29,3 +29,17 @@ def test_start_inside_obstacle_is_rejected():
                                           "world.starts=[{x: 3, y: 3}, {x: 1, y: 4}]"])
     with pytest.raises(ConfigError, match="inside an obstacle"):
         generate(cfg.world, 2, np.random.default_rng(0))
+
+
+def test_world_uses_the_configured_solver_iterations():
+    import pybullet as p
+
+    from testbed.sim.world import SimWorld
+    cfg = config.load("small", overrides=["rates.physics_solver_iterations=37"])
+    world = SimWorld(cfg.world, generate(cfg.world, 1, np.random.default_rng(0)), cfg.rates.physics_hz,
+                     solver_iterations=cfg.rates.physics_solver_iterations)
+    try:
+        got = p.getPhysicsEngineParameters(physicsClientId=world.client)["numSolverIterations"]
+    finally:
+        world.close()
+    assert got == 37

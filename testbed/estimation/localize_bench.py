@@ -142,7 +142,8 @@ def run_seed(cfg, route_m: float, threads: int = 1) -> dict:
 
     seeds = Seeds.split(cfg.run.seed, 1)
     layout = layout_mod.generate(cfg.world, 1, seeds.world)
-    world = SimWorld(cfg.world, layout, cfg.rates.physics_hz)
+    world = SimWorld(cfg.world, layout, cfg.rates.physics_hz,
+                     solver_iterations=cfg.rates.physics_solver_iterations)
     try:
         start = layout.starts[0]
         robot = DiffDriveRobot(cfg.robot, world.client, start)

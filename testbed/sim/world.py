@@ -34,7 +34,7 @@ class SimWorld:
     """The static world plus the movable targets, in one PyBullet client."""
 
     def __init__(self, cfg: WorldConfig, layout: Layout, physics_hz: float,
-                 texture_seed: int | None = None):
+                 texture_seed: int | None = None, solver_iterations: int = 10):
         self.cfg = cfg
         self.layout = layout
         self.client = p.connect(p.DIRECT)
@@ -46,7 +46,7 @@ class SimWorld:
         self._textures: dict[tuple[str, int], int] = {}
         p.setGravity(0, 0, -9.81, physicsClientId=c)
         p.setTimeStep(1.0 / physics_hz, physicsClientId=c)
-        p.setPhysicsEngineParameter(numSolverIterations=10, physicsClientId=c)
+        p.setPhysicsEngineParameter(numSolverIterations=solver_iterations, physicsClientId=c)
         w, h = layout.size
         self.floor = self._box((w / 2, h / 2, -0.05), (w / 2 + 1, h / 2 + 1, 0.05), FLOOR_COLOUR,
                                "floor")
