@@ -114,7 +114,7 @@ def run_perception_bench(world: str = "warehouse", robots: int = 6, poses: int =
 
     with quiet_stdout():
         from testbed.episode import Episode
-        from testbed.perception.pidinet import EdgeDetector
+        from testbed.perception.pidinet import EdgeDetector, native_bfloat16
     cfg = config.load(world, overrides=["perception.mode=realistic", *overrides], mode="semantic",
                       robots=robots, seed=seed)
     load_start = os.getloadavg()[0]
@@ -122,7 +122,12 @@ def run_perception_bench(world: str = "warehouse", robots: int = 6, poses: int =
         ep = Episode(cfg)
     try:
         K, size = ep.camera.K, cfg.world.targets.size
-        edges = EdgeDetector(cfg.perception.edge_model, threads=cfg.run.threads)
+        pc = cfg.perception
+        edges = EdgeDetector(pc.edge_model, threads=cfg.run.threads, precision=pc.edge_precision)
+        # the other precision too, at the checked size, so a user sees what the choice costs
+        other = "float32" if edges.precision == "bfloat16" else ("bfloat16" if native_bfloat16() else None)
+        edges_other = (EdgeDetector(pc.edge_model, threads=cfg.run.threads, precision=other)
+                       if other else None)
         rng = np.random.default_rng(seed)
         sets = []   # per pose set: the robot poses and, per robot, what its camera frame gives
         for _ in range(poses):
@@ -159,6 +164,12 @@ def run_perception_bench(world: str = "warehouse", robots: int = 6, poses: int =
                                                lambda vs: edges.predict(np.stack([v["rgb_edge"] for v in vs]))),
             f"edges {K.width}x{K.height}": (lambda v: edges.predict(v["rgb"][None]),
                                             lambda vs: edges.predict(np.stack([v["rgb"] for v in vs]))),
+        }
+        if edges_other is not None:
+            stages[f"edges {edge_size}x{edge_size} {other}"] = (
+                lambda v: edges_other.predict(v["rgb_edge"][None]),
+                lambda vs: edges_other.predict(np.stack([v["rgb_edge"] for v in vs])))
+        stages |= {
             "anchors": (anchors, loop(anchors)),
             "detection": (detect, loop(detect)),
         }
@@ -182,7 +193,8 @@ def run_perception_bench(world: str = "warehouse", robots: int = 6, poses: int =
     return {
         "scenario": {"world": world, "robots": robots, "poses": poses, "repeats": repeats, "seed": seed,
                      "camera": f"{K.width}x{K.height}", "edge_input": f"{edge_size}x{edge_size}",
-                     "edge_model": cfg.perception.edge_model, "torch_threads": cfg.run.threads,
+                     "edge_model": cfg.perception.edge_model, "edge_precision": edges.precision,
+                     "edge_precision_other": other, "torch_threads": cfg.run.threads,
                      "load_average": [load_start, os.getloadavg()[0]], "cpus": os.cpu_count()},
         "stages": {name: {k: _stats(v) for k, v in t.items()} for name, t in times.items()},
     }
@@ -196,13 +208,18 @@ def format_perception_bench(r: dict) -> str:
         return f"{st['median_ms']:>10.2f}  ({st['min_ms']:.1f}-{st['max_ms']:.1f})".ljust(26)
 
     lines = [f"perception cost per image: {s['world']}, {n} robots x {s['poses']} pose sets, {s['repeats']} repeats, "
-             f"camera {s['camera']}, PiDiNet {s['edge_model']} (converted), torch threads {s['torch_threads']}",
+             f"camera {s['camera']}, PiDiNet {s['edge_model']} (converted, {s['edge_precision']}), "
+             f"torch threads {s['torch_threads']}",
              f"load average {s['load_average'][0]:.1f} at start, {s['load_average'][1]:.1f} at end, "
              f"on {s['cpus']} CPUs (other processes slow every figure)",
-             f"{'stage':<18}{'single: median ms (min-max)':<28}batched x{n}: median ms per image (min-max)"]
+             f"{'stage':<24}{'single: median ms (min-max)':<28}batched x{n}: median ms per image (min-max)"]
     for name, st in r["stages"].items():
-        lines.append(f"{name:<18}{cell(st['single'])}  {cell(st['batched'])}".rstrip())
+        lines.append(f"{name:<24}{cell(st['single'])}  {cell(st['batched'])}".rstrip())
     edge = r["stages"][f"edges {s['edge_input']}"]["batched"]["median_ms"]
-    lines.append(f"edges at {s['edge_input']}, batched x{n}: {edge:.1f} ms per image (target 20 ms) "
-                 f"beside render {r['stages']['render']['single']['median_ms']:.1f} ms")
+    line = (f"edges at {s['edge_input']}, batched x{n}: {edge:.1f} ms per image in {s['edge_precision']}")
+    other = s.get("edge_precision_other")
+    if other:
+        edge_other = r["stages"][f"edges {s['edge_input']} {other}"]["batched"]["median_ms"]
+        line += f", {edge_other:.1f} ms in {other}"
+    lines.append(line + f" (target 20 ms) beside render {r['stages']['render']['single']['median_ms']:.1f} ms")
     return "\n".join(lines)

@@ -414,7 +414,8 @@ class Episode:
         if self.edge_net is None:
             from testbed.perception.pidinet import EdgeDetector
 
-            self.edge_net = EdgeDetector(p.edge_model, threads=self.cfg.run.threads)
+            self.edge_net = EdgeDetector(p.edge_model, threads=self.cfg.run.threads,
+                                         precision=p.edge_precision)
         return list(self.edge_net.predict(np.stack([s.rgb for _, _, s in batch])))
 
     def _feed_talkers(self, batch) -> None:

@@ -23,7 +23,11 @@ def test_bench_perception_table_and_json(tmp_path):
     assert (s["world"], s["robots"], s["poses"], s["repeats"]) == ("small", 2, 1, 2)
     assert s["camera"] == "128x96" and s["edge_input"] == "256x256" and s["torch_threads"] >= 1
     assert len(s["load_average"]) == 2 and "load average" in r.stdout
-    assert list(res["stages"]) == STAGES
+    other = s["edge_precision_other"]   # bfloat16 where the CPU has it natively
+    assert s["edge_precision"] == "float32" and other in (None, "bfloat16")
+    assert list(res["stages"]) == STAGES[:3] + ([f"edges 256x256 {other}"] if other else []) + STAGES[3:]
+    if other:
+        assert f"ms in {other}" in r.stdout
     for st in res["stages"].values():
         assert st["single"]["samples"] == 2 * 1 * 2 and st["batched"]["samples"] == 2 * 1
         for t in st.values():

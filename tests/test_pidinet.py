@@ -184,6 +184,23 @@ def test_edge_detector_matches_model_and_batches():
         detector.predict(rgb.astype(np.float32))
 
 
+def test_bfloat16_edges_are_close_to_float32():
+    """bfloat16 keeps 8 bits of mantissa: on the shipped weights and a real-looking render the
+    probabilities move by about 0.01, and the edge pixels (0.5 threshold) nearly all agree."""
+    rgb = np.repeat(np.repeat(_step_image(32), 2, axis=1), 2, axis=2)
+    rgb[:, 10:20, 5:50] = 120
+    f32 = EdgeDetector("tiny", precision="float32").predict(rgb)
+    bf16 = EdgeDetector("tiny", precision="bfloat16")
+    assert bf16.precision == "bfloat16" and bf16.dtype == torch.bfloat16
+    got = bf16.predict(rgb)
+    assert got.dtype == np.float32 and got.shape == f32.shape
+    assert np.abs(got - f32).max() < 0.05
+    assert np.mean((got > 0.5) != (f32 > 0.5)) < 0.01
+    assert EdgeDetector("tiny", precision="auto").precision in ("float32", "bfloat16")
+    with pytest.raises(ValueError, match="precision"):
+        EdgeDetector("tiny", precision="half")
+
+
 def test_missing_shipped_weights(monkeypatch):
     monkeypatch.setattr(pidinet, "shipped_weights_name", lambda variant: "absent.pt")
     with pytest.raises(MissingWeightsError, match="absent.pt") as err:

@@ -410,6 +410,25 @@ def _keep_activation_pages() -> None:
     del del_me
 
 
+PRECISIONS = ("float32", "bfloat16", "auto")
+
+
+def native_bfloat16() -> bool:
+    """Whether oneDNN runs bfloat16 convolutions natively on this CPU (AVX512-BF16, AMX)."""
+    try:
+        return ONEDNN and bool(torch.ops.mkldnn._is_mkldnn_bf16_supported())
+    except (AttributeError, RuntimeError):
+        return False
+
+
+def resolve_precision(precision: str) -> str:
+    if precision not in PRECISIONS:
+        raise ValueError(f"edge precision must be one of {', '.join(PRECISIONS)}, not {precision!r}")
+    if precision == "auto":
+        return "bfloat16" if native_bfloat16() else "float32"
+    return precision
+
+
 # Images per forward pass are chosen so a pass holds about this many pixels (one 256 x 256 image):
 # a batch of six 256 x 256 images has 31 MB per 20-channel activation, which misses the caches;
 # one image at a time took 0.8x the time of six at once.
@@ -425,14 +444,19 @@ class EdgeDetector:
     independent, so no thread waits on another; torch's own intra-op threads spin at every
     layer and slowed to 3x on cores shared with other processes); a single image uses
     `threads` intra-op threads.
+    precision: "float32", "bfloat16" (weights and activations; the probabilities differ from
+    float32's by about 0.01, see docs/NOTES.md), or "auto": bfloat16 where the CPU computes it
+    natively (oneDNN on AVX512-BF16 or AMX), else float32. `self.precision` says which it is.
     """
 
     def __init__(self, variant: str = "tiny", weights: StateSource | None = None,
-                 threads: int = 1):
+                 threads: int = 1, precision: str = "float32"):
         model = build_pidinet(variant)
         state = _shipped_state_dict(variant) if weights is None else read_state_dict(weights)
         model.load_state_dict(state, strict=True)
-        self.model = model.convert().eval().to(memory_format=torch.channels_last)
+        self.precision = resolve_precision(precision)
+        self.dtype = torch.bfloat16 if self.precision == "bfloat16" else torch.float32
+        self.model = model.convert().eval().to(self.dtype).to(memory_format=torch.channels_last)
         self.threads = threads
         self._pool: ThreadPoolExecutor | None = None
         _keep_activation_pages()
@@ -463,9 +487,11 @@ class EdgeDetector:
 
     def _run(self, rgb: np.ndarray, out: np.ndarray) -> None:
         """Edge probabilities of `rgb` into `out`, CHUNK_PIXELS at a time, on this thread."""
-        step = max(1, CHUNK_PIXELS // (rgb.shape[1] * rgb.shape[2]))
+        pixels = CHUNK_PIXELS * 4 // self.dtype.itemsize   # bfloat16 activations take half the room
+        step = max(1, pixels // (rgb.shape[1] * rgb.shape[2]))
         with torch.inference_mode():  # thread-local: entered on each worker
             for i in range(0, len(rgb), step):
                 # NHWC memory viewed as NCHW is already channels_last.
                 x = torch.from_numpy(rgb[i:i + step]).permute(0, 3, 1, 2).float()
-                out[i:i + step] = fused_edges(self.model, x * self._scale - self._offset)[:, 0].numpy()
+                x = (x * self._scale - self._offset).to(self.dtype)
+                out[i:i + step] = fused_edges(self.model, x)[:, 0].float().numpy()

@@ -9,6 +9,9 @@ from testbed.settings_base import Section
 class PerceptionConfig(Section):
     mode: Literal["realistic", "ideal"] = "realistic"
     edge_model: Literal["tiny", "tiny-l", "small", "small-l", "full", "full-l", "canny"] = "tiny"
+    edge_precision: Literal["float32", "bfloat16", "auto"] = Field(
+        "float32", description="PiDiNet arithmetic: bfloat16 is about 1.4x faster on CPUs with "
+        "AVX512-BF16 and scores 0.004 lower ODS; auto picks it where native. Results depend on it")
     edge_threshold: float = Field(0.5, gt=0, lt=1)
     edge_grid: int = Field(256, ge=8, description="edge mask is edge_grid x edge_grid bits")
     edge_cell_m: float = Field(0.05, gt=0, description="bird's-eye cell size of the edge mask")
