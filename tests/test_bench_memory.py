@@ -119,7 +119,7 @@ def test_streamed_entity_log_is_the_in_memory_log(tmp_path):
     mem, streamed = logs
     assert streamed.rows_in_memory < 5 + 3
     for k, v in mem.metric_columns().items():
-        assert np.array_equal(v, streamed.metric_columns()[k])
+        assert np.array_equal(v, streamed.metric_columns()[k], equal_nan=v.dtype.kind == "f")
     mem.write(tmp_path / "m.parquet")
     streamed.write(tmp_path / "e.parquet")
     assert pq.read_table(tmp_path / "e.parquet").equals(pq.read_table(tmp_path / "m.parquet"))

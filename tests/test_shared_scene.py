@@ -234,3 +234,45 @@ def test_a_correction_the_pose_covariances_rule_out_is_refused(clouds):
     assert all(acc)
     d, _ = pose_error(unsure.aligner.transform(1), T_true, np.array([19.0, 10.0]))
     assert d < 0.05
+
+
+def _pose_cov(sd_xy, sd_yaw):
+    return np.diag([sd_xy ** 2, sd_xy ** 2, sd_yaw ** 2])
+
+
+def test_a_turn_the_heading_covariances_rule_out_is_refused(clouds):
+    _, mine, theirs, _ = clouds
+    pivot = np.array([19.0, 10.0])
+    P = to_frame(offset(0.3, -0.2, 4.0, pivot), theirs[0])   # 4 degrees between the frames
+    sure = own_scene(mine)       # both headings known to 0.5 degree: 4 degrees is not plausible
+    assert not any(sure.aligner.update(1, P, sure.own_anchors()[0], 2 * _pose_cov(0.5, np.radians(0.5)))
+                   for _ in range(3))
+    assert sure.aligner.correction(1) == (0.0, 0.0, 0.0)
+    unsure = own_scene(mine)     # 3 degrees each: it is
+    assert all(unsure.aligner.update(1, P, unsure.own_anchors()[0], 2 * _pose_cov(0.5, np.radians(3.0)))
+               for _ in range(8))
+
+
+def test_a_registration_is_blended_in_at_the_overlap(clouds):
+    _, mine, theirs, _ = clouds
+    pivot = np.array([19.0, 10.0])
+    T_true = offset(0.4, -0.3, 4.0, pivot)
+    scene = own_scene(mine)
+    assert scene.aligner.update(1, to_frame(T_true, theirs[0]), scene.own_anchors()[0])
+    # gain 0.5: half the turn about the overlap and half the shift there, so the overlap
+    # (about the sender's anchors' centroid) moves half-way, wherever the frame origin is
+    c = apply_se2(np.linalg.inv(T_true), theirs[0][:, :2]).mean(axis=0)
+    half = apply_se2(scene.aligner.transform(1), c[None])[0] - c
+    full = apply_se2(T_true, c[None])[0] - c
+    assert np.hypot(*(half - 0.5 * full)) < 0.03
+    assert abs(np.degrees(scene.aligner.correction(1)[2]) - 2.0) < 0.3
+
+
+def test_shift_only_alignment_leaves_the_heading(clouds):
+    _, mine, theirs, _ = clouds
+    T_true = offset(0.4, -0.3, 0.0, np.array([19.0, 10.0]))
+    scene = own_scene(mine, SceneConfig(align_yaw=False))
+    acc = align(scene.aligner, 1, to_frame(T_true, theirs[0]), scene.own_anchors()[0])
+    assert all(acc)
+    x, y, yaw = scene.aligner.correction(1)
+    assert yaw == 0.0 and np.hypot(x - 0.4, y + 0.3) < 0.05

@@ -10,7 +10,12 @@ from testbed import config
 from testbed.report import html
 from testbed.runner import run_to_dir
 from testbed.scene.entity_log import COLUMNS, EntityLog
-from testbed.scene.trace_checks import max_duplicate_lifetime_steps, status_regressions, trace_metrics
+from testbed.scene.trace_checks import (
+    max_duplicate_lifetime_steps,
+    object_error_mission_m,
+    status_regressions,
+    trace_metrics,
+)
 from testbed.types import Entity, Status
 
 U, C, K, D = (int(s) for s in Status)   # unassigned, claimed, carried, delivered
@@ -27,6 +32,7 @@ def log(rows):
         cols["y"].append(0.0)
         cols["claimer"].append(-1)
         cols["gone"].append(False)
+        cols["error"].append(0.1 * eid if truth >= 0 else float("nan"))
     return cols
 
 
@@ -62,7 +68,9 @@ def test_absence_and_unmatched_entities_are_not_statuses():
     rows = [(1, 0, 1, K, 0), (3, 0, 1, K, 0),          # step 2: not held (skipped)
             (1, 0, 9, D, -1), (2, 0, 9, U, -1)]        # no true target: ignored
     assert status_regressions(log(rows)) == 0
-    assert trace_metrics(log([])) == {"status_regressions": 0, "max_duplicate_lifetime_steps": 0}
+    m = trace_metrics(log([]))
+    assert (m["status_regressions"], m["max_duplicate_lifetime_steps"]) == (0, 0)
+    assert np.isnan(m["object_error_mission_m"])
 
 
 # ---------------------------------------------------------------- duplicate lifetime
@@ -97,6 +105,18 @@ def test_an_entity_known_to_be_gone_is_no_duplicate():
     assert max_duplicate_lifetime_steps(cols) == 10   # the robot looked at step 11: not there
 
 
+def test_mission_object_error_scores_what_could_still_be_acted_on():
+    # errors are 0.1 x the entity id (log()): ids 1 and 2 count, not the load (3), the gone
+    # entity (4) or the entity of no target (5)
+    rows = [(1, 0, 1, U, 0), (1, 0, 2, C, 1), (1, 0, 3, K, 2), (2, 0, 4, U, 0), (2, 0, 5, U, -1),
+            (2, 1, 2, U, 1)]
+    cols = log(rows)
+    cols["gone"] = [eid == 4 for eid in cols["entity"]]
+    assert object_error_mission_m(cols) == np.median([0.1, 0.2, 0.2])
+    assert np.isnan(object_error_mission_m(log([(1, 0, 3, K, 0)])))
+    assert trace_metrics(cols)["object_error_mission_m"] == object_error_mission_m(cols)
+
+
 # ---------------------------------------------------------------- the entity log
 
 def agent(rid, objects):
@@ -118,11 +138,13 @@ def test_entity_log_matches_by_label_and_gate_once_per_entity(tmp_path):
     mine = table(red, ent(2, "red", 5.0, 5.0), ent(3, "blue", 5.2, 5.0), ent(4, "blue", 9.0, 9.0))
     el.record(1, [agent(0, mine)], truth, [True, True])
     assert el.columns["truth"] == [0, -1, 1, -1]   # wrong label, beyond the gate: no target
+    np.testing.assert_allclose(el.columns["error"], [0.3, np.nan, 0.2, np.nan])
     # the red target is carried away: its resting place stays, and so does a carried entity's truth
     red.status = Status.CARRIED
     red.x, red.y = 8.0, 8.0                        # e.g. moved to a silent carrier's last place
     el.record(2, [agent(0, mine)], np.array([[3.0, 3.0, 0.5], [5.0, 5.0, 0.1]]), [False, True])
     assert el.columns["truth"][4:] == [0, -1, 1, -1]
+    assert el.columns["error"][4] == np.hypot(7.0, 7.0)   # from where the target last lay
     # a merge re-keys the object under a lower id; a box pushed away is seen anew beside it
     del mine.entities[1]
     red.id, red.status = 0, Status.UNASSIGNED

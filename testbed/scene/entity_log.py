@@ -3,7 +3,8 @@
 One row per (step, robot, entity): entity id, label, x, y (the holder's estimated frame),
 status, claimer, `gone` (the robot looked and found it absent: it is kept, statuses never go
 back, but no longer pursued), and, for scoring only, `truth`: the index of the true target the
-entity stands for, -1 for none.
+entity stands for, -1 for none, and `error`: the entity's distance [m] from where that target
+rests at this step (null in the file, NaN in memory, without a target).
 
 Choices:
 - Oracle mode: all robots share one table, so it is logged once per step with robot = -1.
@@ -22,8 +23,8 @@ Choices:
   carrier or the depot would lose them in transport.
 - Cheap, it runs every step: columns are plain lists extended per robot.
 - Bounded over long runs when given a path (an episode run into a folder): every FLUSH_ROWS
-  rows go to `<path>.part` as a Parquet row group and leave memory, except the five columns
-  the trace checks need (step, robot, status, truth, gone: 10 bytes a row, `metric_columns()`);
+  rows go to `<path>.part` as a Parquet row group and leave memory, except the six columns
+  the trace checks need (step, robot, status, truth, gone, error: 14 bytes a row, `metric_columns()`);
   `write(path)` finishes the file and renames it into place. The file holds the same table.
 """
 from __future__ import annotations
@@ -35,9 +36,9 @@ import pyarrow as pa
 
 from testbed.trace import ParquetStream, finish_table
 
-COLUMNS = ("step", "robot", "entity", "label", "x", "y", "status", "claimer", "gone", "truth")
+COLUMNS = ("step", "robot", "entity", "label", "x", "y", "status", "claimer", "gone", "truth", "error")
 METRIC_TYPES = {"step": np.int32, "robot": np.int16, "status": np.int8, "truth": np.int16,
-                "gone": np.bool_}   # as in table()
+                "gone": np.bool_, "error": np.float32}   # as in table()
 FLUSH_ROWS = 8192
 
 
@@ -95,6 +96,9 @@ class EntityLog:
         c["claimer"].extend([e.claimer for e in ents])
         c["gone"].extend([e.id in objects.gone for e in ents])
         c["truth"].extend(truth)
+        rest = self.rest[np.maximum(truth, 0)] if len(self.labels) else np.full((n, 2), np.nan)
+        err = np.hypot([e.x for e in ents] - rest[:, 0], [e.y for e in ents] - rest[:, 1])
+        c["error"].extend(np.where(np.asarray(truth) >= 0, err, np.nan).tolist())
 
     def _match(self, robot: int, ents) -> list[int]:
         known = [self._truth.get((robot, id(e)), (-1, None))[0] for e in ents]
@@ -122,6 +126,7 @@ class EntityLog:
             "x": pa.array(c["x"], pa.float32()), "y": pa.array(c["y"], pa.float32()),
             "status": pa.array(c["status"], pa.int8()), "claimer": pa.array(c["claimer"], pa.int16()),
             "gone": pa.array(c["gone"], pa.bool_()), "truth": pa.array(c["truth"], pa.int16()),
+            "error": pa.array(c["error"], pa.float32(), from_pandas=True),   # NaN: null
         })
 
     def write(self, path: Path) -> None:

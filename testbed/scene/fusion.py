@@ -17,14 +17,15 @@ EDGE_FREE_RANGE_M = 6.0
 
 
 def frame_offset_cov(sender_cov, my_cov) -> np.ndarray:
-    """2x2 covariance of the offset between a sender's estimated frame and mine: both start
-    as the true frame, so it is both position errors together."""
-    return np.asarray(sender_cov, float)[:2, :2] + np.asarray(my_cov, float)[:2, :2]
+    """3x3 covariance of the offset (x, y, yaw) between a sender's estimated frame and mine:
+    both start as the true frame, so it is both pose errors together."""
+    return np.asarray(sender_cov, float)[:3, :3] + np.asarray(my_cov, float)[:3, :3]
 
 
 def frame_spread(sender_cov, my_cov) -> float:
-    """Std [m] of that offset along its worst direction."""
-    return float(np.sqrt(max(np.linalg.eigvalsh(frame_offset_cov(sender_cov, my_cov))[-1], 0.0)))
+    """Std [m] of that offset's position along its worst direction."""
+    cov = frame_offset_cov(sender_cov, my_cov)[:2, :2]
+    return float(np.sqrt(max(np.linalg.eigvalsh(cov)[-1], 0.0)))
 
 
 def edge_cells_world(edges) -> np.ndarray:

@@ -6,6 +6,7 @@ from testbed.settings_base import Section
 
 class SceneConfig(Section):
     align: bool = True
+    align_yaw: bool = Field(True, description="corrections rotate as well as shift (false: shift only)")
     voxel_m: float = Field(0.2, gt=0, description="anchor fusion voxel")
     max_anchors: int = Field(20000, ge=100)
     object_gate_m: float = Field(1.0, gt=0, description="epsilon_o: same label within this is one object")
@@ -29,6 +30,8 @@ class SceneConfig(Section):
         9.21, ge=0, description="refuse a frame correction whose offset at the overlap is further "
         "than this (squared Mahalanobis, chi2 2 dof 99 %) from zero under both robots' position "
         "covariances (the sender's header and mine: all frames agree at the start); 0 turns it off")
+    align_gate_floor_rad: float = Field(
+        0.02, gt=0, description="std added to both heading variances in the gate on a correction's turn")
     align_gate_floor_m: float = Field(
         0.1, gt=0, description="std added to that covariance: registration error and the time between "
         "the two robots' views of the overlap")

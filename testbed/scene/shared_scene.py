@@ -35,8 +35,13 @@ vertical, so they carry all of the planar information; horizontal patches get no
 A small damping keeps a direction the overlap does not constrain (one straight wall: sliding
 along it) at its prior value instead of letting it wander. A registration is accepted only
 with enough matched anchors, a high enough fitness, a low point-to-plane RMSE and a bounded
-jump from the current correction; it is then blended in with gain cfg.align_gain, so one bad
-registration moves the correction only part-way and later messages keep tracking the drift.
+jump from the current correction, and when both robots' pose covariances allow the offset
+and the turn it claims (FrameAligner._plausible); it is then blended in with gain
+cfg.align_gain at the overlap (that share of the turn about the overlap's centre and of the
+shift there), so one bad registration moves the correction only part-way and later messages
+keep tracking the drift. The turn matters most: a correction is applied to everything a
+sender reports, and a turn fitted to a small overlap moved reports 20 m away by metres
+(0.08 rad, accepted while both headings were known to 0.02 rad: 2x noise, seed 1).
 The jump bound (cfg.align_max_jump_m) means the correction is tracked from the start, when all
 frames agree, rather than found from scratch: an offset beyond it is never accepted. The
 constraint test (cfg.align_min_constraint: the weaker direction of the x, y information of
@@ -71,6 +76,7 @@ ICP_LEVER_M = 1.0        # length scale turning the yaw damping into metres
 FIT_NEAR_M = 1.0         # sender anchors this close to mine after the fit should match
 MIN_FITNESS = 0.6        # matched / sender anchors within FIT_NEAR_M of mine
 MAX_JUMP_YAW = np.radians(10.0)
+YAW_GATE_CHI2 = 6.63     # chi2 1 dof 99 %: the relative turn of two frames
 
 
 # ---------------------------------------------------------------------- SE(2) helpers
@@ -239,10 +245,11 @@ def se2_about(delta: np.ndarray, c: np.ndarray) -> np.ndarray:
     return T
 
 
-def planar_icp(P: np.ndarray, Q: np.ndarray) -> Registration | None:
+def planar_icp(P: np.ndarray, Q: np.ndarray, solve_yaw: bool = True) -> Registration | None:
     """Planar point-to-plane ICP of sender points P onto my points Q (both Nx3, P already
     in my frame under the current correction). Correspondences are 3D nearest neighbours
-    (so a shelf top is not matched to the wall behind it); the solve is x, y, yaw only."""
+    (so a shelf top is not matched to the wall behind it); the solve is x, y, yaw only, or
+    x, y with solve_yaw False."""
     if len(P) < 3 or len(Q) < 3:
         return None
     tree = cKDTree(Q)
@@ -264,8 +271,12 @@ def planar_icp(P: np.ndarray, Q: np.ndarray) -> Registration | None:
         c = (w[:, None] * x).sum(axis=0) / w.sum()
         v = x - c
         J = np.column_stack([n, n[:, 1] * v[:, 0] - n[:, 0] * v[:, 1]])
-        H = J.T @ (w[:, None] * J) + ICP_DAMPING * w.sum() * np.diag([1.0, 1.0, ICP_LEVER_M ** 2])
+        if not solve_yaw:
+            J = J[:, :2]
+        H = J.T @ (w[:, None] * J) + ICP_DAMPING * w.sum() * np.diag([1.0, 1.0, ICP_LEVER_M ** 2][:J.shape[1]])
         delta = -np.linalg.solve(H, J.T @ (w * r))
+        if not solve_yaw:
+            delta = np.r_[delta, 0.0]
         T = se2_about(delta, c) @ T
         if gate == ICP_GATE_M and np.hypot(*delta[:2]) < 1e-4 and abs(delta[2]) < 1e-5:
             break
@@ -306,8 +317,8 @@ class FrameAligner:
     def update(self, sender: int, sender_points: np.ndarray, my_points: np.ndarray,
                prior_cov=None) -> bool:
         """Register the sender's anchors (its frame) against mine (my frame); True when the
-        registration was accepted and blended into the correction. prior_cov: the 2x2 sum of
-        both robots' position covariances, which bounds how far apart the frames can be."""
+        registration was accepted and blended into the correction. prior_cov: the 3x3 sum of
+        both robots' pose covariances, which bounds how far apart (and turned) the frames can be."""
         if not self.cfg.align:
             return False
         ok = self._register(sender, sender_points, my_points, prior_cov)
@@ -331,7 +342,7 @@ class FrameAligner:
             Q = Q[np.isfinite(cKDTree(P0).query(Q, distance_upper_bound=ICP_GATE0_M)[0])]
         if len(Q) < need:
             return False
-        reg = planar_icp(P0, Q)
+        reg = planar_icp(P0, Q, self.cfg.align_yaw)
         self.last[sender] = reg
         if (reg is None or reg.matched < need or reg.fitness < MIN_FITNESS
                 or reg.rmse > self.cfg.align_max_rmse_m or reg.constraint < self.cfg.align_min_constraint):
@@ -345,25 +356,32 @@ class FrameAligner:
         total = reg.T @ T0
         if prior_cov is not None and not self._plausible(total, c, prior_cov):
             return False
-        old = self._params.get(sender, np.zeros(3))
-        new = se2_params(total)
-        step = np.r_[new[:2] - old[:2], _wrap(new[2] - old[2])]
-        blended = old + self.cfg.align_gain * step
-        blended[2] = _wrap(blended[2])
-        self._params[sender] = blended
+        # blend part-way at the overlap: a part of the turn about c, a part of the shift there
+        # (blending the parameters about the frame origin would move the overlap elsewhere)
+        g = self.cfg.align_gain
+        self._params[sender] = se2_params(se2_about(g * np.r_[dxy, dyaw], c) @ T0)
         return True
 
     def _plausible(self, T: np.ndarray, at: np.ndarray, prior_cov) -> bool:
-        """Could the two frames be this far apart at the overlap `at`? Both start as the true
-        frame, so their offset there is about as spread as both robots' position errors. A
-        registration that slid along shelf rows (parallel walls fit at several offsets)
-        claims an offset that confident robots cannot have."""
+        """Could the two frames be this far apart at the overlap `at`, and turned this much?
+        Both start as the true frame, so their offset there is about as spread as both
+        robots' position errors, and their relative turn as both heading errors (prior_cov:
+        3x3, both pose covariances summed; a 2x2 one gates the offset only). A registration
+        that slid along shelf rows (parallel walls fit at several offsets) claims an offset
+        that confident robots cannot have; one fitted to a small overlap, a turn that would
+        throw the sender's far-away reports metres off."""
         gate = self.cfg.align_gate_chi2
         if gate <= 0:
             return True
+        cov = np.asarray(prior_cov, float)
         d = apply_se2(T, at[None])[0] - at
-        S = np.asarray(prior_cov, float)[:2, :2] + np.eye(2) * self.cfg.align_gate_floor_m ** 2
-        return float(d @ np.linalg.solve(S, d)) <= gate
+        S = cov[:2, :2] + np.eye(2) * self.cfg.align_gate_floor_m ** 2
+        if float(d @ np.linalg.solve(S, d)) > gate:
+            return False
+        if cov.shape[0] < 3:
+            return True
+        yaw = se2_params(T)[2]
+        return yaw ** 2 <= YAW_GATE_CHI2 * (cov[2, 2] + self.cfg.align_gate_floor_rad ** 2)
 
     # ------------------------------------------------------------------ use
 
@@ -416,7 +434,7 @@ class SharedScene:
                         prior_cov=None) -> bool:
         """A teammate's anchors in *its* frame: update the correction from them (at most every
         cfg.align_period_s per sender: frames drift slowly, registration is not free), then
-        fuse them under it. prior_cov: both robots' position covariances summed (2x2).
+        fuse them under it. prior_cov: both robots' pose covariances summed (3x3).
         Returns whether a registration was made and accepted."""
         accepted = False
         if t - self._last_align.get(sender, -np.inf) >= self.cfg.align_period_s:

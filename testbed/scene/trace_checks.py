@@ -12,6 +12,11 @@ target at a step is taken over all of its entities of that target.
   held two or more live entities of one true target: not delivered, and not known to be gone
   (the robot looked there and found nothing; column `gone`, False when the log has none). A stretch starts at the
   step the second entity is in the table, i.e. once both reports have been received.
+- object_error_mission_m: the median, over every step and robot, of the position error (column
+  `error`) of each entity a robot could still act on: not yet carried (status claimed at most),
+  not known to be gone, standing for a true target. The end-of-episode `object_error_m`
+  scores the few entities left open at the end, which are mostly stale copies; this one
+  scores what the team believed about the targets while it worked. NaN with no such row.
 """
 from __future__ import annotations
 
@@ -85,6 +90,18 @@ def max_duplicate_lifetime_steps(columns: Mapping) -> int:
     return int(np.diff(edges).max())
 
 
+def object_error_mission_m(columns: Mapping) -> float:
+    if "error" not in columns:
+        return float("nan")
+    err = np.asarray(columns["error"], dtype=np.float64)
+    live = (np.asarray(columns["status"], dtype=np.int64) <= int(Status.CLAIMED)) & np.isfinite(err)
+    live &= np.asarray(columns["truth"], dtype=np.int64) >= 0
+    if "gone" in columns:
+        live &= ~np.asarray(columns["gone"], dtype=bool)
+    return float(np.median(err[live])) if live.any() else float("nan")
+
+
 def trace_metrics(columns: Mapping) -> dict:
     return {"status_regressions": status_regressions(columns),
-            "max_duplicate_lifetime_steps": max_duplicate_lifetime_steps(columns)}
+            "max_duplicate_lifetime_steps": max_duplicate_lifetime_steps(columns),
+            "object_error_mission_m": object_error_mission_m(columns)}
