@@ -128,3 +128,16 @@ def test_sensitivity_and_bars_from_rows():
     assert notes == ["noise.scale=1.0"] and len(kept) == len(rows) // 3
     m, lo, hi = F.mean_ci([1.0, 2.0, 3.0])
     assert m == 2.0 and lo < 2.0 < hi and hi - m == pytest.approx(2.4841, rel=1e-3)
+
+
+def test_quality_table_per_configuration_from_rows():
+    base = {"world": "w", "mode": "semantic", "robots": 4}
+    rows = [{**base, "scene.align": True, "anchor_error_m": 0.3, "max_duplicate_lifetime_steps": 3},
+            {**base, "scene.align": False, "anchor_error_m": 0.4, "max_duplicate_lifetime_steps": 0},
+            {**base, "scene.align": False, "anchor_error_m": 0.5, "max_duplicate_lifetime_steps": 1},
+            {**base, "scene.align": False, "anchor_error_m": 9.0, "status": "failed"}]
+    table = html.quality_table(rows)
+    assert "scene.align" in table and "anchor error [m]" in table and "longest duplicate" in table
+    assert "0.45 [0.4–0.5]" in table and "9" not in table   # failed runs are not scored
+    assert "ATE EKF" not in table                             # no run has it: no column
+    assert html.quality_table([{**base, "steps": 10}]) is None

@@ -99,20 +99,51 @@ def _spread(vs: list[float]) -> str:
     return f"{f(statistics.median(vs))} [{f(min(vs))}–{f(max(vs))}]"
 
 
-def summary_table(rows: list[dict]) -> str:
-    """One line per configuration: runs finished and failed, median [min-max] over seeds."""
+def _configurations(rows: list[dict]) -> tuple[list[str], list[tuple[tuple, list[dict]]]]:
+    """The columns that name a configuration, and the rows grouped by them (sorted)."""
     keys = ["world", "mode", "robots"] + [k for k in F.params(rows) if k != "robots"]
     groups: dict[tuple, list[dict]] = {}
     for r in rows:
         groups.setdefault(tuple(F.hashable(r.get(k)) for k in keys), []).append(r)
+    return keys, sorted(groups.items(), key=lambda kv: [str(x) for x in kv[0]])
+
+
+def _named(key: tuple) -> list:
+    return ["—" if v is None else v for v in key]
+
+
+def summary_table(rows: list[dict]) -> str:
+    """One line per configuration: runs finished and failed, median [min-max] over seeds."""
+    keys, groups = _configurations(rows)
     body = []
-    for key, rs in sorted(groups.items(), key=lambda kv: [str(x) for x in kv[0]]):
+    for key, rs in groups:
         good = F.ok(rs)
-        body.append([*("—" if v is None else v for v in key), len(good), len(rs) - len(good),
+        body.append([*_named(key), len(good), len(rs) - len(good),
                      _spread(F.values(good, "steps")), _spread(F.values(good, "comm_bits", 1e-6)),
                      _spread(F.values(good, "distance_m")), _spread(F.values(good, "targets_delivered"))])
     head = keys + ["ok", "failed", "steps", "comm [Mb]", "distance [m]", "delivered"]
     return _table(head, body)
+
+
+# scored against ground truth by each run (metrics.json); shown where some run has them
+QUALITY_METRICS = [("ate_ekf_m", "ATE EKF [m]"), ("anchor_error_m", "anchor error [m]"),
+                   ("anchor_error_fitted_m", "anchor error, fitted [m]"),
+                   ("object_error_mission_m", "object error, mission [m]"),
+                   ("max_duplicate_lifetime_steps", "longest duplicate [steps]"),
+                   ("duplicate_pursuits", "duplicate pursuits"), ("status_regressions", "status regressions"),
+                   ("edge_iou", "edge IoU")]
+
+
+def quality_table(rows: list[dict]) -> str | None:
+    """Localization and shared-scene quality per configuration, median [min-max] over the
+    finished runs; None when no run has any of these metrics (e.g. ideal oracle runs only)."""
+    good = F.ok(rows)
+    shown = [(m, h) for m, h in QUALITY_METRICS if F.values(good, m)]
+    if not shown:
+        return None
+    keys, groups = _configurations(good)
+    body = [[*_named(key), *(_spread(F.values(rs, m)) for m, _ in shown)] for key, rs in groups]
+    return _table(keys + [h for _, h in shown], body)
 
 
 def paper_section(rows: list[dict]) -> str:
@@ -169,6 +200,11 @@ def build(dirs: list[str | Path], out: str | Path) -> Path:
 
     good = F.ok(rows)
     parts.append("<h2>Runs</h2>" + summary_table(rows))
+    quality = quality_table(rows)
+    if quality:
+        parts.append("<h2>Localization and scene quality</h2><p class=note>Scored against ground truth "
+                     "at the end of each run (the object error and the duplicates over the whole run); "
+                     "median [min–max] over seeds.</p>" + quality)
     parts.append("<h2>Beside the paper</h2><p class=note>Paper: Xue et al., headline numbers (warehouse). "
                  "Ours: median over seeds; ratio = raw / semantic.</p>" + paper_section(rows))
     figure("bars", "Communication, completion and distance", F.bars(good),
