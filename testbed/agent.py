@@ -124,7 +124,11 @@ class Agent:
                  targets: np.ndarray | None = None, teammates: np.ndarray | None = None) -> None:
         """Map the frame and fuse its detections. Pixels of targets and of teammates are left
         out of the map (they move, and targets must stay reachable); teammates still count
-        for the safety stop."""
+        for the safety stop. While the filter doubts its heading (the Manhattan heading found
+        it off and widened its variance), a detection whose placement that doubt moves by more
+        than scene.sighting_max_heading_spread_m is not fused, and no box is judged absent:
+        one such sighting, 1.7 m off at 5 m with the heading 0.22 rad wrong, took a teammate's
+        entity of the box away from it (2x noise, seed 4)."""
         if targets is not None and targets.any():
             depth = np.where(targets, np.nan, depth)
         self.front_clear = self.rays.front_clearance(depth, self.cfg.robot.radius + 0.05)
@@ -133,12 +137,18 @@ class Agent:
             depth = np.where(teammates, np.nan, depth)
         r = self.rays.rays(depth, self.pose)
         self.know.grid.integrate_rays(r.origin, r.ends, r.hit)
+        limit = self.cfg.scene.sighting_max_heading_spread_m
+        sd_yaw = math.sqrt(max(float(self.cov[2, 2]), 0.0))
+        x, y, _ = self.pose
         for det in detections:
+            if math.hypot(det.xyz[0] - x, det.xyz[1] - y) * sd_yaw > limit:
+                continue   # placed by a heading the filter doubts: a correction may soon move it
             e, new = self.know.objects.observe(det.label, det.xyz, det.sigma, t)
             self.touched.add(e.id)
             if new:
                 self.events.append(f"discover:{e.id}")
-        self._check_absent(detections, depth_with_mates)
+        if LOOK_M * sd_yaw <= limit:
+            self._check_absent(detections, depth_with_mates)
 
     def _check_absent(self, detections: list[Detection], depth: np.ndarray) -> None:
         """Boxes I know of that this frame should show and does not: near, in view and not

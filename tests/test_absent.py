@@ -74,3 +74,16 @@ def test_an_absent_report_marks_only_that_entity():
     objs.mark_absent(news)
     assert news.id in objs.gone and real.id not in objs.gone
     assert objs.get(real.id) is not objs.get(news.id)
+
+
+def test_a_doubted_heading_neither_places_boxes_nor_judges_them():
+    a, real, twin, K = agent_with_twins()
+    a.cov = np.diag([0.01, 0.01, 0.3 ** 2])      # the Manhattan heading just found it off
+    far = [Detection("red", np.array([9.0, 1.0, 0.1]), 0.05, 30)]   # 6 m away: 1.8 m of doubt
+    for k in range(2 * MISS_LIMIT):
+        a.on_frame(depth_image(K), far, t=float(k))
+    objs = a.know.objects
+    assert not objs.gone and len(objs.entities) == 2 and not a.events
+    a.cov = np.diag([0.01, 0.01, 0.02 ** 2])     # confirmed again: the same sighting is a box
+    a.on_frame(depth_image(K), far, t=10.0)
+    assert len(objs.entities) == 3

@@ -14,6 +14,9 @@ class SceneConfig(Section):
         2.0, ge=0, description="between entities first placed by different robots, the gate widens to "
         "this many combined position sigmas (each includes its observer's pose uncertainty); 0: fixed gate")
     object_gate_max_m: float = Field(2.0, gt=0, description="the widest that gate gets")
+    sighting_max_heading_spread_m: float = Field(
+        0.5, gt=0, description="an own detection is not fused (nor any box judged absent) when its "
+        "range times the heading std exceeds this [m]: how far a heading correction could move it")
     edge_cell_m: float = Field(0.05, gt=0, description="cell of the shared BEV edge layer")
     align_min_overlap: int = Field(40, ge=3, description="matched anchors needed to accept a frame correction")
     align_max_rmse_m: float = Field(0.08, gt=0, description="max point-to-plane RMSE of an accepted registration")
