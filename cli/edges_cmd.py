@@ -47,13 +47,15 @@ def train(images, seed, minutes, out, eval_images):
               help="our weights [default: the shipped file]")
 @click.option("--official", type=click.Path(exists=True, dir_okay=False), default=None,
               help="official table5_pidinet-tiny.pth [default: ../shared/pidinet/ if present]")
-def eval_cmd(images, seed, weights, official):
+@click.option("--precision", type=click.Choice(["float32", "bfloat16", "auto"]), default="float32",
+              show_default=True, help="PiDiNet arithmetic (perception.edge_precision)")
+def eval_cmd(images, seed, weights, official, precision):
     """ODS / OIS of our weights, of Canny at its best thresholds and of the official model."""
     from testbed.perception import edge_train
     from testbed.perception.pidinet import MissingWeightsError
 
     try:
-        edge_train.evaluate(weights, images, seed, official=official, log=click.echo)
+        edge_train.evaluate(weights, images, seed, official=official, precision=precision, log=click.echo)
     except MissingWeightsError as e:
         raise click.ClickException(str(e)) from None
 

@@ -131,3 +131,12 @@ def test_cli_help(args):
 
     result = CliRunner().invoke(edges, args)
     assert result.exit_code == 0 and "--images" in result.output
+
+
+def test_eval_scores_in_the_chosen_precision(monkeypatch, tmp_path):
+    monkeypatch.setenv("TESTBED_CACHE", str(tmp_path))   # held-out images cached here
+    logged = []
+    scores = edge_train.evaluate(n_images=3, official=edge_train.official_default(), precision="bfloat16",
+                                 threads=1, log=logged.append)
+    assert any("networks in bfloat16" in line for line in logged)
+    assert scores["ours"]["ods"] > scores["canny"]["ods"]

@@ -166,25 +166,30 @@ def _predict(detector, rgb: np.ndarray, batch: int = 32) -> list[np.ndarray]:
 
 
 def evaluate(weights=None, n_images: int = 200, seed: int = EVAL_SEED, official=None,
-             threads: int = 2, log=print) -> dict:
+             threads: int = 2, precision: str = "float32", log=print) -> dict:
     """ODS / OIS on `n_images` held-out simulated images for: our Tiny weights (`weights`,
     default the shipped file), Canny at its best thresholds, and the official Tiny checkpoint
-    (`official`, default ../shared/pidinet/table5_pidinet-tiny.pth when it exists)."""
+    (`official`, default ../shared/pidinet/table5_pidinet-tiny.pth when it exists); both
+    networks in `precision` (see EdgeDetector)."""
     from testbed.perception import edge_data
     from testbed.perception.edge_eval import canny_best, ods_ois
-    from testbed.perception.pidinet import EdgeDetector
+    from testbed.perception.pidinet import EdgeDetector, resolve_precision
 
     rgb, gt = edge_data.load_or_generate(n_images, seed, log=log)
     gts = list(gt)
-    scores = {"ours": ods_ois(_predict(EdgeDetector(VARIANT, weights, threads), rgb), gts),
+    def detector(w):
+        return EdgeDetector(VARIANT, w, threads, precision=precision)
+
+    scores = {"ours": ods_ois(_predict(detector(weights), rgb), gts),
               "canny": canny_best(rgb, gts)}
     scores["canny"]["thresholds"] = list(scores["canny"]["thresholds"])
     official = Path(official) if official is not None else official_default()
     if official.is_file():
-        scores["official"] = ods_ois(_predict(EdgeDetector(VARIANT, official, threads), rgb), gts)
+        scores["official"] = ods_ois(_predict(detector(official), rgb), gts)
     elif official != official_default():
         raise FileNotFoundError(f"no official checkpoint at {official}")
-    log(f"held-out: {n_images} images, seed {seed}, {rgb.shape[2]}x{rgb.shape[1]}")
+    log(f"held-out: {n_images} images, seed {seed}, {rgb.shape[2]}x{rgb.shape[1]}, networks in "
+        f"{resolve_precision(precision)}")
     names = {"ours": "PiDiNet Tiny (sim-trained)", "canny": "Canny (best thresholds)",
              "official": "PiDiNet Tiny (official BSDS)"}
     for key, s in scores.items():
