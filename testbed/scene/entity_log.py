@@ -96,8 +96,9 @@ class EntityLog:
         c["claimer"].extend([e.claimer for e in ents])
         c["gone"].extend([e.id in objects.gone for e in ents])
         c["truth"].extend(truth)
+        # distance to where the entity's target rests now; NaN for entities of no target
         rest = self.rest[np.maximum(truth, 0)] if len(self.labels) else np.full((n, 2), np.nan)
-        err = np.hypot([e.x for e in ents] - rest[:, 0], [e.y for e in ents] - rest[:, 1])
+        err = np.hypot(*(np.array([(e.x, e.y) for e in ents]) - rest).T)
         c["error"].extend(np.where(np.asarray(truth) >= 0, err, np.nan).tolist())
 
     def _match(self, robot: int, ents) -> list[int]:
