@@ -33,8 +33,8 @@ class SceneConfig(Section):
         9.21, ge=0, description="refuse a frame correction whose offset at the overlap is further "
         "than this (squared Mahalanobis, chi2 2 dof 99 %) from zero under both robots' position "
         "covariances (the sender's header and mine: all frames agree at the start); 0 turns it off")
-    align_gate_floor_rad: float = Field(
-        0.02, gt=0, description="std added to both heading variances in the gate on a correction's turn")
     align_gate_floor_m: float = Field(
         0.1, gt=0, description="std added to that covariance: registration error and the time between "
         "the two robots' views of the overlap")
+    align_gate_floor_rad: float = Field(
+        0.02, gt=0, description="std added to both heading variances in the gate on a correction's turn")

@@ -71,11 +71,16 @@ def status_regressions(columns: Mapping) -> int:
     return count
 
 
-def max_duplicate_lifetime_steps(columns: Mapping) -> int:
-    live = np.asarray(columns["status"], dtype=np.int64) < int(Status.DELIVERED)
+def _live(columns: Mapping, below: Status) -> np.ndarray:
+    """Rows whose status is below `below` and whose robot does not know the entity gone."""
+    live = np.asarray(columns["status"], dtype=np.int64) < int(below)
     if "gone" in columns:
         live &= ~np.asarray(columns["gone"], dtype=bool)
-    robot, truth, step, _ = _groups(columns, keep=live)
+    return live
+
+
+def max_duplicate_lifetime_steps(columns: Mapping) -> int:
+    robot, truth, step, _ = _groups(columns, keep=_live(columns, Status.DELIVERED))
     if len(step) == 0:
         return 0
     cuts = _runs(robot, truth, step)
@@ -94,10 +99,8 @@ def object_error_mission_m(columns: Mapping) -> float:
     if "error" not in columns:
         return float("nan")
     err = np.asarray(columns["error"], dtype=np.float64)
-    live = (np.asarray(columns["status"], dtype=np.int64) <= int(Status.CLAIMED)) & np.isfinite(err)
+    live = _live(columns, Status.CARRIED) & np.isfinite(err)
     live &= np.asarray(columns["truth"], dtype=np.int64) >= 0
-    if "gone" in columns:
-        live &= ~np.asarray(columns["gone"], dtype=bool)
     return float(np.median(err[live])) if live.any() else float("nan")
 
 
