@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from testbed.sensors.odometry import wrap_angle
+
 
 def ate_rmse(true_xy, est_xy) -> float:
     """Absolute trajectory error: RMS of the position errors over matched samples [m]."""
@@ -45,7 +47,7 @@ def consistency(true_poses, est_poses, covs) -> dict:
         return {}
     d = t[:, :2] - e[:, :2]
     nees_xy = np.einsum("ni,nij,nj->n", d, np.linalg.inv(P[:, :2, :2]), d)
-    dth = (t[:, 2] - e[:, 2] + np.pi) % (2 * np.pi) - np.pi
+    dth = wrap_angle(t[:, 2] - e[:, 2])
     nees_th = dth ** 2 / P[:, 2, 2]
     return {"nees_pos_median": float(np.median(nees_xy)),
             "inside_95_pos": float(np.mean(nees_xy <= CHI2_95[2])),
