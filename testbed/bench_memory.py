@@ -5,11 +5,12 @@ last delivery), with its trace and entity log streamed to a scratch folder as `t
 does. Every `every` steps, at the baseline step and at the last step, the episode's progress
 callback samples:
 - the process's resident memory (RSS, /proc/self/statm; ru_maxrss where there is no /proc);
-- with `trim`, RSS again after malloc_trim(0), in all and its anonymous part (RssAnon: not
-  the shared libraries' file-backed pages, which come in as code paths first run; the verdict
-  is judged on it where /proc has it): glibc keeps freed memory from past peaks
-  (fragmented arenas), so raw RSS also moves with the largest temporaries so far; trimmed
-  RSS is closer to what is live;
+- with `trim`, RSS again after malloc_trim(0) and Arrow's release_unused() (`trim_allocators`),
+  in all and its anonymous part (RssAnon: not the shared libraries' file-backed pages, which
+  come in as code paths first run; the verdict is judged on it where /proc has it): glibc keeps
+  freed memory from past peaks (fragmented arenas), and Arrow's mimalloc pool keeps what the
+  Parquet writers once used, so raw RSS also moves with the largest temporaries so far;
+  trimmed RSS is closer to what is live;
 - with `heap`, the Python heap as tracemalloc counts it (slow: every allocation is traced,
   and tracemalloc's own bookkeeping inflates RSS), and at the end the allocation sites that
   grew most since the baseline;
@@ -58,6 +59,20 @@ def malloc_trim() -> bool:
         return False
 
 
+def trim_allocators() -> bool:
+    """malloc_trim, and the same for Arrow's default memory pool (mimalloc), which the trace's
+    and the entity log's Parquet writers use: mimalloc keeps pages it once used resident. In the
+    warehouse run (6 robots, semantic) Arrow is first used after the baseline (the entity log's
+    first row group at step ~190, the trace's at ~340), and by step 500 mimalloc's arena held
+    10 MiB resident against under 1 MiB Arrow had live. A trace writer alone: 8.0 MiB resident
+    from its first flush on, the same after each later one (bounded: pages reused, not added);
+    after release_unused() 3.3 MiB of it stays, mimalloc's own, left to the tolerance.
+    Returns malloc_trim's answer."""
+    if "pyarrow" in sys.modules:   # never import it here just to release nothing
+        sys.modules["pyarrow"].default_memory_pool().release_unused()
+    return malloc_trim()
+
+
 def rss_mib() -> float:
     """Resident memory of this process now [MiB]."""
     try:
@@ -75,7 +90,8 @@ def allocator_mib() -> dict:
       (numpy buffers, KISS-ICP, PyBullet, torch) and bytes it holds free; empty off glibc;
     - pymalloc_blocks / pymalloc_slack: CPython's small-object arenas (sys._debugmallocstats):
       bytes in live objects, and arena bytes holding none (an arena goes back to the system
-      only when all of it is free, so objects freed among long-lived ones leave it pinned)."""
+      only when all of it is free, so objects freed among long-lived ones leave it pinned);
+    - arrow_pool_in_use: bytes Arrow's default pool has handed out (the Parquet writers')."""
     out = {}
     import ctypes
 
@@ -90,6 +106,8 @@ def allocator_mib() -> dict:
         out["malloc_free_mib"] = m.fordblks / 2 ** 20
     except (OSError, AttributeError):
         pass
+    if "pyarrow" in sys.modules:
+        out["arrow_pool_in_use_mib"] = sys.modules["pyarrow"].default_memory_pool().bytes_allocated() / 2 ** 20
     stats = _pymalloc_stats()
     if stats:
         blocks = stats.get("bytes in allocated blocks", 0)
@@ -249,13 +267,13 @@ def measure_icp_bytes_per_point(ep) -> float | None:
 
     locs = [s.loc for s in ep.sensing if getattr(getattr(s, "loc", None), "icp", None) is not None]
     points = sum(len(loc.icp.icp.local_map.point_cloud()) for loc in locs)
-    if not points or not malloc_trim():
+    if not points or not trim_allocators():
         return None
     before = rss_mib()
     for loc in locs:
         loc.icp = None
     gc.collect()
-    malloc_trim()
+    trim_allocators()
     return (before - rss_mib()) * 2 ** 20 / points
 
 
@@ -279,7 +297,7 @@ class _Sampler:
         row = {"step": step, "rss_mib": rss_mib(), "wall_s": time.perf_counter() - self.t0,
                "delivered": delivered, "sizes": structure_sizes(self.ep)}
         if self.trim:
-            malloc_trim()
+            trim_allocators()
             row["rss_trimmed_mib"] = rss_mib()
             anon = rss_anon_mib()
             if anon is not None:
