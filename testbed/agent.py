@@ -50,6 +50,7 @@ class Teammate:
     busy: bool = False
     goal: tuple[float, float] | None = None
     heard: float = 0.0      # receiver's time when last heard from
+    cov: np.ndarray | None = None   # 2x2 position covariance in its latest header
 
 
 @dataclass
@@ -212,6 +213,8 @@ class Agent:
             return
         self.last_t = t
         objs = self.know.objects
+        if t - self.last_plan_t >= self.co.replan_s and self.cfg.run.mode != "oracle":
+            self._regate_objects()   # oracle: one table, no frames between robots
         self._lapse_claims(t)
         self._orphan_claims(t)
         if self.state == "fetch":
@@ -226,6 +229,16 @@ class Agent:
         replan = (t - self.last_plan_t >= self.co.replan_s) or self.path is None
         if replan:
             self._plan(t)
+
+    def _regate_objects(self) -> None:
+        """Size the object gate between frames from how far apart they may be now (my
+        covariance and each teammate's latest), and look again for copies of one box."""
+        objs = self.know.objects
+        objs.frame_cov[self.id] = self.cov[:2, :2].copy()
+        for j, m in self.know.teammates.items():
+            if m.cov is not None:
+                objs.frame_cov[j] = m.cov
+        objs.coalesce_all()
 
     def _release(self, eid: int, t: float) -> None:
         """Give up my claim and tell the team, so nobody waits for me."""

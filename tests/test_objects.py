@@ -116,6 +116,25 @@ def test_one_robot_s_own_entities_keep_the_fixed_gate():
     assert len(t.entities) == 2
 
 
+def test_copies_from_frames_that_drifted_apart_since_they_arrived_are_folded():
+    import numpy as np
+
+    t = ObjectTable(0, 1.0, gate_sigmas=2.0, gate_max_m=2.0)
+    t.observe("red", (5.0, 5.0, 0.1), 0.05, 0.0)                   # mine
+    t.merge(_report(1, 0, 6.4, 0.1))                               # 1.4 m off, frames agreed then
+    assert len(t.entities) == 2
+    t.frame_cov = {0: np.diag([0.09, 0.01]), 1: np.diag([0.16, 0.04])}
+    assert abs(t.spread_now(0, 1) - 0.5) < 1e-12 and t.spread_now(0, 2) == 0.0
+    t.coalesce_all()                                               # 2 x 0.5 m < 1.4 m: still two
+    assert len(t.entities) == 2
+    t.frame_cov = {0: np.diag([0.25, 0.01]), 1: np.diag([0.25, 0.04])}
+    t.coalesce_all()                                               # 2 x 0.71 m > 1.4 m: one box
+    assert len(t.entities) == 1 and t.get((1 << 16) | 0).id == 0
+    t.observe("red", (8.0, 5.0, 0.1), 0.05, 1.0)                   # my own two: the fixed gate
+    t.coalesce_all()
+    assert len(t.entities) == 2
+
+
 def test_frame_spread_is_both_pose_errors_along_the_worst_direction():
     import numpy as np
 

@@ -61,6 +61,7 @@ class Fusion:
             mate = a.know.teammates[sender] = Teammate((hx, hy), h.stamp)
         if h.stamp >= mate.stamp:
             mate.xy, mate.stamp = (hx, hy), h.stamp
+            mate.cov = np.asarray(h.cov, float)[:2, :2].copy()
         mate.heard = t
         if isinstance(msg, Heartbeat):
             mate.busy = msg.busy

@@ -27,7 +27,10 @@ class ObjectTable:
     robots (so placed from different estimated frames), the gate widens to gate_sigmas times
     their combined position sigma, up to gate_max_m: two drifted reports of one box can lie
     further apart than gate_m. A teammate's report carries the spread between its frame and
-    mine in its sigma (Fusion.frame_spread); my own sightings carry the detector's only."""
+    mine in its sigma (Fusion.frame_spread) as it was when the report arrived; my own sightings
+    carry the detector's only. Frames keep drifting apart after that, so where frame_cov holds
+    both discoverers' latest position covariances, the gate is sized from the larger of that
+    sigma and their frames' spread now (coalesce_all then looks again at every pair)."""
 
     def __init__(self, owner: int, gate_m: float, gate_sigmas: float = 0.0, gate_max_m: float | None = None):
         self.owner = owner
@@ -38,6 +41,7 @@ class ObjectTable:
         self._next = 0
         self.gone: set[int] = set()      # entities this robot saw to be absent
         self.alias: dict[int, int] = {}  # merged duplicate id -> the id kept
+        self.frame_cov: dict[int, np.ndarray] = {}   # robot -> its frame's latest 2x2 position covariance
 
     def get(self, eid: int) -> Entity | None:
         while eid in self.alias:
@@ -65,7 +69,24 @@ class ObjectTable:
     def _gate(self, e: Entity, like: Entity | None, base: float) -> float:
         if like is None or self.gate_sigmas <= 0 or discoverer(e.id) == discoverer(like.id):
             return base
-        return max(base, min(self.gate_sigmas * float(np.hypot(e.sigma, like.sigma)), self.gate_max))
+        sigma = max(float(np.hypot(e.sigma, like.sigma)), self.spread_now(discoverer(e.id), discoverer(like.id)))
+        return max(base, min(self.gate_sigmas * sigma, self.gate_max))
+
+    def spread_now(self, i: int, j: int) -> float:
+        """Std [m] of the offset between robot i's and robot j's frames along its worst
+        direction, from their latest position covariances (0 where one is not known)."""
+        if i not in self.frame_cov or j not in self.frame_cov:
+            return 0.0
+        return float(np.sqrt(max(np.linalg.eigvalsh(self.frame_cov[i] + self.frame_cov[j])[-1], 0.0)))
+
+    def coalesce_all(self) -> None:
+        """The twin test of every open entity against the others under today's gates: two
+        copies of one box from frames that have drifted apart since they arrived would
+        otherwise wait for news of one of them."""
+        for eid in list(self.entities):
+            e = self.entities.get(eid)
+            if e is not None and eid not in self.gone:
+                self._coalesce(e)
 
     def observe(self, label: str, xyz, sigma: float, t: float) -> tuple[Entity, bool]:
         """Fuse one own detection; returns (entity, is_new)."""

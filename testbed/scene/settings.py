@@ -12,8 +12,11 @@ class SceneConfig(Section):
     object_gate_m: float = Field(1.0, gt=0, description="epsilon_o: same label within this is one object")
     object_gate_sigmas: float = Field(
         2.0, ge=0, description="between entities first placed by different robots, the gate widens to "
-        "this many combined position sigmas (each includes its observer's pose uncertainty); 0: fixed gate")
-    object_gate_max_m: float = Field(2.0, gt=0, description="the widest that gate gets")
+        "this many combined position sigmas (each includes its observer's pose uncertainty), or of the "
+        "two frames' spread now where that is larger; 0: fixed gate")
+    object_gate_max_m: float = Field(
+        3.0, gt=0, description="the widest that gate gets (2x noise: frames 1.4 m std apart held two "
+        "reports of one box 2.3-2.7 m apart for 45 steps under a 2 m cap)")
     sighting_max_heading_spread_m: float = Field(
         0.5, gt=0, description="an own detection is not fused (nor any box judged absent) when its "
         "range times the heading std exceeds this [m]: how far a heading correction could move it")
