@@ -88,3 +88,15 @@ def test_a_load_its_holder_no_longer_names_stays_carried():
     f.apply(0, heartbeat(0, 20.0, -1), 20.0)
     assert e.status == Status.CARRIED and e.claimer == 0
     assert 7 not in f.agent.know.objects.open_targets()
+
+
+def test_a_teammate_s_latest_header_covariance_is_kept():
+    f = receiver()
+    f.apply(0, heartbeat(0, 20.0, -1), 20.0)
+    mate = f.agent.know.teammates[0]
+    assert mate.cov.shape == (2, 2) and np.allclose(mate.cov, np.eye(2) * 0.01, atol=1e-4)
+    late = decode(encode(Heartbeat(Header(0, 3, 30.0, 0.0, 0.0, 0.0, np.eye(3) * 0.25), True, -1)))
+    early = decode(encode(Heartbeat(Header(0, 2, 25.0, 0.0, 0.0, 0.0, np.eye(3) * 4.0), True, -1)))
+    f.apply(0, late, 30.0)
+    f.apply(0, early, 31.0)                  # arrives late: older news does not replace it
+    assert np.allclose(mate.cov, np.eye(2) * 0.25, atol=1e-3)

@@ -150,3 +150,25 @@ def test_my_own_sighting_outweighs_a_report_from_an_unsure_frame():
     mine, _ = t.observe("red", (5.0, 5.0, 0.1), 0.07, 0.0)
     t.merge(_report(1, 0, 6.4, 1.0))                      # 1.4 m off, frames +-1 m apart
     assert len(t.entities) == 1 and abs(t.get(mine.id).x - 5.0) < 0.01
+
+
+def test_an_agent_regates_its_objects_from_its_own_and_its_teammates_spread_when_it_replans():
+    import numpy as np
+
+    from testbed import config
+    from testbed.agent import Agent, Knowledge, Teammate
+    from testbed.coordination.grid import OccupancyGrid
+    from testbed.perception.mapping import ColumnRays
+    from testbed.sensors.camera_model import Intrinsics
+
+    cfg = config.load("small")
+    objs = ObjectTable(0, 1.0, gate_sigmas=2.0, gate_max_m=3.0)
+    objs.observe("red", (5.0, 5.0, 0.1), 0.05, 0.0)
+    objs.merge(_report(1, 0, 6.4, 0.1))                            # 1.4 m off: two entities
+    know = Knowledge(OccupancyGrid(cfg.world.size, cfg.coordination.grid_cell_m), objs,
+                     {1: Teammate((1.0, 1.0), 0.0, cov=np.diag([0.25, 0.04]))})
+    a = Agent(0, cfg, know, ColumnRays(Intrinsics.from_fov(64, 48, 80.0), 0.0, 0.4, max_range=8.0),
+              depot=cfg.world.depot)
+    a.pose, a.cov = (1.0, 1.0, 0.0), np.diag([0.25, 0.01, 0.001])
+    a.decide(0.0)
+    assert len(objs.entities) == 1 and objs.spread_now(0, 1) > 0.7
