@@ -9,6 +9,7 @@ import numpy as np
 from testbed.agent import Teammate
 from testbed.comms.messages import Heartbeat, RawPayload, SemanticUpdate, StatusChange
 from testbed.perception.mapping import OBSTACLE_TOP_Z, FLOOR_Z, ColumnRays
+from testbed.scene.objects import worst_std
 from testbed.sensing import not_a_target_place
 from testbed.sensors.camera_model import Intrinsics
 from testbed.types import Entity, Status
@@ -24,8 +25,7 @@ def frame_offset_cov(sender_cov, my_cov) -> np.ndarray:
 
 def frame_spread(sender_cov, my_cov) -> float:
     """Std [m] of that offset's position along its worst direction."""
-    cov = frame_offset_cov(sender_cov, my_cov)[:2, :2]
-    return float(np.sqrt(max(np.linalg.eigvalsh(cov)[-1], 0.0)))
+    return worst_std(frame_offset_cov(sender_cov, my_cov)[:2, :2])
 
 
 def edge_cells_world(edges) -> np.ndarray:

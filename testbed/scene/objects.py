@@ -17,6 +17,11 @@ def _claim_wins(new: Entity, old: Entity) -> bool:
     return (new.stamp, new.claimer) < (old.stamp, old.claimer)
 
 
+def worst_std(cov2) -> float:
+    """Std along the worst direction of a 2x2 position covariance."""
+    return float(np.sqrt(max(np.linalg.eigvalsh(np.asarray(cov2, float))[-1], 0.0)))
+
+
 def discoverer(eid: int) -> int:
     """The robot whose frame an entity was first placed in (ids are robot << 16 | track)."""
     return eid >> 16
@@ -77,7 +82,7 @@ class ObjectTable:
         direction, from their latest position covariances (0 where one is not known)."""
         if i not in self.frame_cov or j not in self.frame_cov:
             return 0.0
-        return float(np.sqrt(max(np.linalg.eigvalsh(self.frame_cov[i] + self.frame_cov[j])[-1], 0.0)))
+        return worst_std(self.frame_cov[i] + self.frame_cov[j])
 
     def coalesce_all(self) -> None:
         """The twin test of every open entity against the others under today's gates: two
