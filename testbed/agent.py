@@ -233,12 +233,8 @@ class Agent:
     def _regate_objects(self) -> None:
         """Size the object gate between frames from how far apart they may be now (my
         covariance and each teammate's latest), and look again for copies of one box."""
-        objs = self.know.objects
-        objs.frame_cov[self.id] = self.cov[:2, :2].copy()
-        for j, m in self.know.teammates.items():
-            if m.cov is not None:
-                objs.frame_cov[j] = m.cov
-        objs.coalesce_all()
+        covs = {j: m.cov for j, m in self.know.teammates.items() if m.cov is not None}
+        self.know.objects.regate({**covs, self.id: self.cov[:2, :2].copy()})
 
     def _release(self, eid: int, t: float) -> None:
         """Give up my claim and tell the team, so nobody waits for me."""

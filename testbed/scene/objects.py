@@ -84,6 +84,11 @@ class ObjectTable:
             return 0.0
         return worst_std(self.frame_cov[i] + self.frame_cov[j])
 
+    def regate(self, frame_covs: dict[int, np.ndarray]) -> None:
+        """New latest position covariances of robots' frames (2x2), then coalesce_all."""
+        self.frame_cov.update(frame_covs)
+        self.coalesce_all()
+
     def coalesce_all(self) -> None:
         """The twin test of every open entity against the others under today's gates: two
         copies of one box from frames that have drifted apart since they arrived would
