@@ -17,25 +17,24 @@ from pathlib import Path
 import numpy as np
 import pyarrow.parquet as pq
 
-
-def rms(values) -> float:
-    return float(np.sqrt(np.mean(np.square(values))))
+from testbed.estimation.ate import ate_rmse
 
 
 def run_ceiling(trace_file: Path) -> tuple[float, float, float]:
-    """(own RMS error, team-mean RMS error, variance-weighted team-mean RMS error) [m]."""
+    """(own, team-mean, variance-weighted team-mean) ATE [m], all by the project's ate_rmse:
+    the team-mean trajectories are the true ones plus, at each step, the robots' mean error."""
     t = pq.read_table(trace_file, columns=["step", "x_true", "y_true", "x_est", "y_est",
                                            "sd_x_est", "sd_y_est"]).to_pydict()
-    step = np.asarray(t["step"])
-    err = np.stack([np.subtract(t["x_est"], t["x_true"]), np.subtract(t["y_est"], t["y_true"])], axis=1)
+    true = np.column_stack([t["x_true"], t["y_true"]])
+    err = np.column_stack([t["x_est"], t["y_est"]]) - true
     weight = 1.0 / (np.square(t["sd_x_est"]) + np.square(t["sd_y_est"]) + 1e-6)
-    own, mean, weighted = [], [], []
-    for s in np.unique(step):
-        e, w = err[step == s], weight[step == s]
-        own.extend(np.hypot(*e.T))
-        mean.append(np.hypot(*e.mean(axis=0)))
-        weighted.append(np.hypot(*(e * w[:, None]).sum(axis=0) / w.sum()))
-    return rms(own), rms(mean), rms(weighted)
+    _, at = np.unique(t["step"], return_inverse=True)     # each row's step
+
+    def step_mean(w):
+        return np.column_stack([np.bincount(at, w * err[:, k]) for k in (0, 1)]) / np.bincount(at, w)[:, None]
+
+    mean, weighted = step_mean(np.ones(len(err))), step_mean(weight)
+    return ate_rmse(true, true + err), ate_rmse(true, true + mean[at]), ate_rmse(true, true + weighted[at])
 
 
 def main(argv: list[str]) -> int:

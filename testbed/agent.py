@@ -213,7 +213,8 @@ class Agent:
             return
         self.last_t = t
         objs = self.know.objects
-        if t - self.last_plan_t >= self.co.replan_s and self.cfg.run.mode != "oracle":
+        due = t - self.last_plan_t >= self.co.replan_s   # only _plan moves last_plan_t
+        if due and self.cfg.run.mode != "oracle":
             self._regate_objects()   # oracle: one table, no frames between robots
         self._lapse_claims(t)
         self._orphan_claims(t)
@@ -226,8 +227,7 @@ class Agent:
                 self._drop_task()
         if self.state in ("explore", "idle"):
             self._try_claim(t)
-        replan = (t - self.last_plan_t >= self.co.replan_s) or self.path is None
-        if replan:
+        if due or self.path is None:   # after the fetch check, which may have dropped the path
             self._plan(t)
 
     def _regate_objects(self) -> None:
