@@ -79,7 +79,9 @@ class Pose2D(Section):
 class RatesConfig(Section):
     physics_hz: float = Field(120.0, ge=10)
     physics_solver_iterations: int = Field(
-        10, ge=1, le=1000, description="constraint solver iterations per physics step (more: less wheel creep)")
+        50, ge=1, le=1000, description="constraint solver iterations per physics step (more: less "
+        "wheel creep; 10, PyBullet's default, lets a noiseless robot's wheels creep 2.8 cm on the "
+        "warehouse route, 50 0.4 cm)")
     control_hz: float = Field(10.0, gt=0)
     step_s: float = Field(1.0, gt=0, description="decision and communication step")
 

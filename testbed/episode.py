@@ -531,7 +531,7 @@ class Episode:
         if not per or not per[0]:
             return {}
         out = {}
-        for k in ("ekf", "odom", "icp"):
+        for k in ("ekf", "odom", "dead_reckoning", "icp"):
             vals = [p[k] for p in per]
             out[f"ate_{k}_m"] = float(np.sqrt(np.mean(np.square(vals))))
             out[f"ate_{k}_m_by_robot"] = vals

@@ -15,7 +15,9 @@ from testbed.perception.detection import Detection, ideal_detections
 from testbed.perception.team_mask import team_mask
 from testbed.sensors.camera_model import T_robot_camera, depth_to_points_robot
 
-TRACKS = ("true", "ekf", "odom", "icp")   # the poses recorded every control tick, for the ATE
+# the poses recorded every control tick, for the ATE: odom is the wheels alone, dead_reckoning
+# what the EKF predicts with (wheels and gyro)
+TRACKS = ("true", "ekf", "odom", "dead_reckoning", "icp")
 ICP_STRIDE = 2   # every second pixel: ~2,500 points a 128x96 frame, plenty for registration
 
 
@@ -77,13 +79,14 @@ class RealisticSensing:
 
     def control_tick(self, dt: float):
         st = self.motion.step(dt)
-        self.loc.odom_tick(st.delta, st.cov)
+        self.loc.odom_tick(st.delta, st.cov, st.wheel_delta)
         self._record()
         return tuple(self.loc.pose_ekf), self.loc.cov
 
     def _record(self) -> None:
         loc = self.loc
-        self.track.append(*self.robot.true_pose()[:2], *loc.pose_ekf[:2], *loc.pose_odom[:2], *loc.pose_icp[:2])
+        self.track.append(*self.robot.true_pose()[:2], *loc.pose_ekf[:2], *loc.pose_odom[:2],
+                          *loc.pose_dead_reckoning[:2], *loc.pose_icp[:2])
 
     def camera(self, frame, eye, agent) -> Seen:
         # a calibrated self-mask: the robot knows which pixels its own body covers

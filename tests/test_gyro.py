@@ -64,6 +64,8 @@ def test_odometry_takes_the_gyro_heading_and_the_wheel_distance():
     assert math.atan2(st.delta[1], st.delta[0]) == pytest.approx(wheel_th, rel=1e-3)
     assert st.cov[2, 2] == pytest.approx(1e-6, rel=1e-3)
     assert np.all(np.linalg.eigvalsh(st.cov) > 0)
+    assert st.wheel_delta[2] == pytest.approx(wheel_th)   # the wheels' own increment is kept
+    assert o.step(dl, dr, DT).wheel_delta is None          # without a gyro it is delta itself
     back = WheelOdometry(R, B, 10 ** 6, NoiseConfig(scale=0.0), np.random.default_rng(0))
     st = back.step(-1.0, -1.0, DT, heading=(0.0, 1e-6))
     assert st.delta[0] == pytest.approx(-R) and abs(st.delta[1]) < 1e-12

@@ -22,21 +22,21 @@ def test_route_snakes_through_the_lanes():
 
 
 def test_noiseless_estimate_follows_the_truth():
+    # The defaults: the gyro's heading, the wheels' distance, 50 solver iterations (4 mm).
     s = run_localize("small", seeds=(0,), overrides=["noise.scale=0"], route_m=ROUTE_M, echo=None)
     m = s["per_seed"][0]
     assert m["distance_m"] > 0.85 * ROUTE_M and m["frames"] > 40
-    # 9 mm with the 0.42 m track; 11-12 mm since the wheels moved inside the body (0.33 m
-    # track: the sphere wheels slip a little more in turns). The issue asks for 1 cm: see notes.
-    assert m["ate_odom_m"] < 0.015 and m["ate_ekf_m"] < 0.015
+    assert m["ate_dead_reckoning_m"] < 0.007 and m["ate_ekf_m"] < 0.007
+    # the wheels alone skid in turns (9 mm): the gyro sees the true turn
+    assert m["ate_odom_m"] > 1.5 * m["ate_dead_reckoning_m"]
 
 
-def test_noiseless_gyro_removes_the_turn_slip():
-    # The wheels' contact skids in turns; a gyro sees the true turn (4 mm against 11 mm).
-    s = run_localize("small", seeds=(0,), overrides=["noise.scale=0", "sensors.gyro.enabled=true"],
+def test_without_a_gyro_the_filter_predicts_with_the_wheels():
+    s = run_localize("small", seeds=(0,), overrides=["noise.scale=0", "sensors.gyro.enabled=false"],
                      route_m=ROUTE_M, echo=None)
     m = s["per_seed"][0]
-    assert m["distance_m"] > 0.85 * ROUTE_M
-    assert m["ate_odom_m"] < 0.007 and m["ate_ekf_m"] < 0.007
+    assert m["ate_dead_reckoning_m"] == m["ate_odom_m"] < 0.015
+    assert m["ate_ekf_m"] < 0.015
 
 
 def test_ekf_not_worse_than_odometry_at_nominal_noise():
@@ -44,4 +44,4 @@ def test_ekf_not_worse_than_odometry_at_nominal_noise():
     s = run_localize("small", seeds=(0,), route_m=40.0, echo=None)
     m = s["per_seed"][0]
     assert m["accepted"] > 0.5 * m["frames"]
-    assert m["ate_ekf_m"] <= 1.1 * m["ate_odom_m"]
+    assert m["ate_ekf_m"] <= 1.1 * m["ate_dead_reckoning_m"] < m["ate_odom_m"]

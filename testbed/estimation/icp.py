@@ -288,8 +288,10 @@ class LocalizerCounters:
 class Localizer:
     """Wheel odometry increments + KISS-ICP in one PoseEKF.
 
-    odom_tick() at the control rate, camera_frame() at the camera rate. pose_odom is dead
-    reckoning, pose_icp the ICP track anchored at the start estimate, pose_ekf the fusion."""
+    odom_tick() at the control rate, camera_frame() at the camera rate. pose_odom is the wheel
+    odometry alone, pose_dead_reckoning the increments the filter predicts with (the wheels'
+    distance and the gyro's heading when there is a gyro; else the same as pose_odom),
+    pose_icp the ICP track anchored at the start estimate, pose_ekf the fusion."""
 
     def __init__(self, cfg: EstimationConfig, pose0=(0.0, 0.0, 0.0), cov0=None, threads: int = 1):
         self.cfg = cfg
@@ -302,6 +304,7 @@ class Localizer:
         self.icp_frame = self.anchor.copy()  # where absolute updates place the ICP frame
         self._gated_in_row = 0
         self.pose_odom = self.anchor.copy()
+        self.pose_dead_reckoning = self.anchor.copy()
         self.pose_icp = self.anchor.copy()
         self.counters = LocalizerCounters()
         self.last_result: IcpResult | None = None
@@ -320,11 +323,14 @@ class Localizer:
         self._odom_cov = np.zeros((3, 3))
         self.ekf.clone()
 
-    def odom_tick(self, delta, Q) -> None:
+    def odom_tick(self, delta, Q, wheel_delta=None) -> None:
+        """delta, Q: the increment the filter predicts with; wheel_delta: the wheels' own
+        increment when delta takes its heading from elsewhere (the gyro)."""
         delta = np.asarray(delta, float)
         Q = np.asarray(Q, float) * self.cfg.odom_cov_inflation
         self.ekf.predict(delta, Q)
-        self.pose_odom = compose(self.pose_odom, delta)
+        self.pose_dead_reckoning = compose(self.pose_dead_reckoning, delta)
+        self.pose_odom = compose(self.pose_odom, delta if wheel_delta is None else wheel_delta)
         # Accumulate the interval increment and its covariance (compounding Jacobians).
         d, th = self._odom_delta, self._odom_delta[2]
         c, s = math.cos(th), math.sin(th)

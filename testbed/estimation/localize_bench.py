@@ -7,9 +7,11 @@ between rows, above the last row, joined at the east and west ends. Each leg is 
 true footprints (obstacles, targets, walls) so scattered pillars and pallets are driven around,
 then the whole route is cut (or extended by driving it back) to `route_m` metres.
 
-Per seed: ATE RMSE and final drift of EKF, odometry and ICP against the truth (sampled at the
-control rate, no alignment: every estimate starts at the known start pose), and the cost of
-each per-frame stage (render, depth noise, back-projection, ICP, EKF) by time.perf_counter.
+Per seed: ATE RMSE and final drift of EKF, wheel odometry, dead reckoning (the wheels'
+distance with the gyro's heading: what the EKF predicts with) and ICP against the truth
+(sampled at the control rate, no alignment: every estimate starts at the known start pose),
+and the cost of each per-frame stage (render, depth noise, back-projection, ICP, EKF) by
+time.perf_counter.
 """
 from __future__ import annotations
 
@@ -174,7 +176,7 @@ def run_seed(cfg, route_m: float, threads: int = 1) -> dict:
         substeps = max(int(round(cfg.rates.physics_hz * dt)), 1)
         cam_period = 1.0 / cam_cfg.rate_hz
         max_ticks = int(3 * route_m / SPEED / dt) + 600
-        track = {k: [pose0.copy()] for k in ("true", "odom", "icp", "ekf")}
+        track = {k: [pose0.copy()] for k in ("true", "odom", "dead_reckoning", "icp", "ekf")}
         covs = [loc.cov]
         cost = {k: [] for k in STAGES}
         t, next_cam, predict_s = 0.0, cam_period, 0.0
@@ -189,7 +191,7 @@ def run_seed(cfg, route_m: float, threads: int = 1) -> dict:
             t += dt
             st = motion.step(dt)
             t0 = time.perf_counter()
-            loc.odom_tick(st.delta, st.cov)
+            loc.odom_tick(st.delta, st.cov, st.wheel_delta)
             predict_s += time.perf_counter() - t0
             if t + 1e-9 >= next_cam:
                 next_cam += cam_period
@@ -212,6 +214,7 @@ def run_seed(cfg, route_m: float, threads: int = 1) -> dict:
                 predict_s = 0.0
             track["true"].append(np.array(robot.true_pose()))
             track["odom"].append(loc.pose_odom.copy())
+            track["dead_reckoning"].append(loc.pose_dead_reckoning.copy())
             track["icp"].append(loc.pose_icp.copy())
             track["ekf"].append(loc.pose_ekf.copy())
             covs.append(loc.cov)
@@ -227,7 +230,7 @@ def run_seed(cfg, route_m: float, threads: int = 1) -> dict:
         "frames": c.frames, "accepted": c.accepted, "degenerate": c.degenerate,
         "rejected_gate": c.rejected_gate, "rejected_odom": c.rejected_odom, "failed": c.failed,
     }
-    for k in ("ekf", "odom", "icp"):
+    for k in ("ekf", "odom", "dead_reckoning", "icp"):
         if k == "icp" and loc.icp is None:  # no ICP track to score
             res.update(ate_icp_m=float("nan"), drift_icp_pct=float("nan"),
                        max_err_icp_m=float("nan"))
@@ -267,13 +270,16 @@ def run_localize(world: str = "warehouse", seeds=(0, 1, 2, 3, 4), overrides=(), 
 
     keys = [k for k in per_seed[0] if k.startswith(("ate_", "drift_", "max_err_", "ekf_"))] + ["distance_m"]
     median = {k: float(np.median([m[k] for m in per_seed])) for k in keys}
-    ratios = [m["ate_ekf_m"] / m["ate_odom_m"] if m["ate_odom_m"] > 0 else float("nan")
-              for m in per_seed]
+    ratios = _ratios(per_seed, "ate_odom_m")
+    dr_ratios = _ratios(per_seed, "ate_dead_reckoning_m")
     summary = {
         "world": world, "seeds": list(map(int, seeds)), "overrides": list(overrides),
         "route_m": route_m, "per_seed": per_seed, "median": median,
         "ekf_over_odom": ratios, "ekf_over_odom_median": float(np.median(ratios)),
         "worst_ekf_over_odom": float(np.max(ratios)),
+        "ekf_over_dead_reckoning": dr_ratios,
+        "ekf_over_dead_reckoning_median": float(np.median(dr_ratios)),
+        "worst_ekf_over_dead_reckoning": float(np.max(dr_ratios)),
         "cost_ms_median": {k: float(np.median(v)) if v else float("nan") for k, v in costs.items()},
         "frames": int(len(costs["render"])),
     }
@@ -288,21 +294,30 @@ def run_localize(world: str = "warehouse", seeds=(0, 1, 2, 3, 4), overrides=(), 
     return summary
 
 
+def _ratios(per_seed, key) -> list[float]:
+    """EKF ATE over another track's ATE, per seed."""
+    return [m["ate_ekf_m"] / m[key] if m[key] > 0 else float("nan") for m in per_seed]
+
+
 def format_table(summary: dict) -> str:
-    lines = [f"{'seed':>6} {'dist m':>7} {'ATE ekf':>8} {'ATE odom':>9} {'ATE icp':>8} "
-             f"{'ekf/odom':>9} {'drift ekf%':>11} {'drift odom%':>12} {'drift icp%':>11} "
+    lines = [f"{'seed':>6} {'dist m':>7} {'ATE ekf':>8} {'ATE odom':>9} {'ATE dr':>7} {'ATE icp':>8} "
+             f"{'ekf/odom':>9} {'ekf/dr':>7} {'drift ekf%':>11} {'drift odom%':>12} {'drift icp%':>11} "
              f"{'in95 xy':>8} {'in95 th':>8} {'acc/frames':>11} {'degen':>6} {'gated':>6}"]
 
-    def row(name, m, ratio, extra=""):
+    def row(name, m, ratio, dr_ratio, extra=""):
         return (f"{name:>6} {m['distance_m']:7.1f} {m['ate_ekf_m']:8.3f} {m['ate_odom_m']:9.3f} "
-                f"{m['ate_icp_m']:8.3f} {ratio:9.2f} {m['drift_ekf_pct']:11.2f} "
-                f"{m['drift_odom_pct']:12.2f} {m['drift_icp_pct']:11.2f} "
+                f"{m['ate_dead_reckoning_m']:7.3f} {m['ate_icp_m']:8.3f} {ratio:9.2f} {dr_ratio:7.2f} "
+                f"{m['drift_ekf_pct']:11.2f} {m['drift_odom_pct']:12.2f} {m['drift_icp_pct']:11.2f} "
                 f"{m['ekf_inside_95_pos']:8.2f} {m['ekf_inside_95_heading']:8.2f}{extra}")
-    for m, ratio in zip(summary["per_seed"], summary["ekf_over_odom"]):
-        lines.append(row(str(m["seed"]), m, ratio,
+    for m, ratio, dr_ratio in zip(summary["per_seed"], summary["ekf_over_odom"],
+                                  summary["ekf_over_dead_reckoning"]):
+        lines.append(row(str(m["seed"]), m, ratio, dr_ratio,
                          f" {m['accepted']:>5}/{m['frames']:<5} {m['degenerate']:6d} "
                          f"{m['rejected_gate']:6d}"))
-    lines.append(row("median", summary["median"], summary["ekf_over_odom_median"]))
+    lines.append(row("median", summary["median"], summary["ekf_over_odom_median"],
+                     summary["ekf_over_dead_reckoning_median"]))
+    lines.append("odom: the wheel encoders alone; dr: dead reckoning, the wheels' distance with "
+                 "the gyro's heading (what the EKF predicts with; the same as odom without a gyro)")
     lines.append("in95: share of samples where the EKF's error lies inside its own 95 % "
                  "covariance bound (position, heading); 0.95 is a consistent filter")
     c = summary["cost_ms_median"]
@@ -319,7 +334,8 @@ def plot_tracks(r: dict, path: Path, world: str) -> None:
     fig, ax = plt.subplots(figsize=(11, 11 * h / w + 1))
     draw_layout(ax, layout)
     ax.plot(r["route"][:, 0], r["route"][:, 1], ":", color="0.6", lw=0.8, label="route")
-    style = {"true": ("k", "-", "ground truth"), "odom": ("tab:red", "--", "odometry"),
+    style = {"true": ("k", "-", "ground truth"), "odom": ("tab:red", "--", "wheel odometry"),
+             "dead_reckoning": ("tab:purple", ":", "dead reckoning (wheels + gyro)"),
              "icp": ("tab:orange", "-.", "ICP"), "ekf": ("tab:blue", "-", "EKF")}
     for k, (col, ls, label) in style.items():
         ate = f" (ATE {m[f'ate_{k}_m']:.2f} m)" if k != "true" else ""

@@ -78,6 +78,7 @@ class OdomStep:
     delta: np.ndarray  # (dx, dy, dtheta) in the robot frame at the previous pose
     pose: np.ndarray   # accumulated (x, y, theta) in the odometry frame
     cov: np.ndarray    # 3x3 covariance of delta, for the EKF
+    wheel_delta: np.ndarray | None = None  # the wheels' own increment; None: it is delta
 
 
 class WheelOdometry:
@@ -97,7 +98,8 @@ class WheelOdometry:
     def step(self, dphi_left: float, dphi_right: float, dt: float, heading=None) -> OdomStep:
         """One control tick: true wheel rotation deltas [rad] over dt seconds. heading: a
         measured heading increment and its variance (sensors/gyro.py), which then replaces
-        the wheels' (the wheels still give the distance driven)."""
+        the wheels' (the wheels still give the distance driven); the wheels' own increment
+        is kept as wheel_delta, for the wheel-odometry track."""
         nz, s, r = self.noise, self.noise.scale, self.r
         dphi = np.array([dphi_left, dphi_right], dtype=float)
 
@@ -123,15 +125,17 @@ class WheelOdometry:
             delta = recompose(rot1 + self.rng.normal(0, sd[0]), trans + self.rng.normal(0, sd[1]),
                               rot2 + self.rng.normal(0, sd[2]))
         var_w = self._wheel_variances(d_wheel, slip_mean)
+        wheel_delta = None
         if heading is None:
             cov = self._covariance(rot1, trans, sd, d_wheel, var_w, delta[2], track_used)
         else:
             dth, var_th = heading
+            wheel_delta = delta
             trans = math.copysign(math.hypot(delta[0], delta[1]), delta[0])
             delta = recompose(0.5 * dth, trans, 0.5 * dth)   # a chord at half the turn
             cov = _chord_covariance(trans, dth, sd[1] ** 2 + 0.25 * var_w.sum(), var_th)
         self.pose = compose(self.pose, delta)
-        return OdomStep(delta=delta, pose=self.pose.copy(), cov=cov)
+        return OdomStep(delta=delta, pose=self.pose.copy(), cov=cov, wheel_delta=wheel_delta)
 
     def _wheel_variances(self, d_wheel, slip_mean) -> np.ndarray:
         """Per-wheel variance of the distance rolled [m^2] from radius mismatch and slip.

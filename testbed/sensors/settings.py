@@ -38,8 +38,8 @@ class RgbNoiseConfig(Section):
 class GyroConfig(Section):
     """A consumer MEMS gyro (Bosch BMI088 class: rate noise 0.014 deg/s/sqrt(Hz)), after a
     zero-rate calibration at rest and a one-off scale calibration."""
-    enabled: bool = Field(False, description="odometry takes its heading increments from the "
-                          "gyro (translation from the wheels); false: wheel odometry alone")
+    enabled: bool = Field(True, description="the EKF predicts with the gyro's heading "
+                          "increments and the wheels' distance; false: with wheel odometry alone")
     noise_density: float = Field(2.4e-4, ge=0, description="white rate noise [rad/s/sqrt(Hz)]")
     bias_std: float = Field(1.7e-4, ge=0, description="residual bias per robot [rad/s] "
                             "(0.01 deg/s)")
