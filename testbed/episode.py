@@ -254,6 +254,7 @@ class Episode:
         self.radio = Radio(cfg, len(self.agents), self.seeds.channel, fifo=raw)
         p = cfg.perception
         self.anchors = SparseAnchors(p.anchor_voxel_m, p.anchor_budget, max_range=cfg.sensors.camera.max_range_m)
+        self._last_anchors: dict[int, np.ndarray] = {}   # robot -> its latest frame's anchors
         self.talkers, self.fusions = [], []
         for a, rb in zip(self.agents, self.robots):
             if raw:
@@ -264,7 +265,8 @@ class Episode:
                 self.fusions.append(Fusion(a, talker, self.detector, raw_rays))
             else:
                 talker = SemanticTalker(a, self.radio, cfg)
-                a.know.scene = SharedScene(cfg.scene, cfg.world.size)
+                a.know.scene = SharedScene(cfg.scene, cfg.world.size,
+                                           relocalize=cfg.perception.mode == "realistic")
                 self.fusions.append(Fusion(a, talker))
             self.talkers.append(talker)
 
@@ -372,7 +374,7 @@ class Episode:
                 a.on_frame(seen.depth, seen.detections, t, targets=seen.targets, teammates=seen.teammates)
             batch.append((i, frame, seen))
         if self.radio is not None and batch:
-            self._feed_talkers(batch)
+            self._feed_talkers(batch, t)
 
     def _score_discovery(self, dets: list[Detection], step: int, discovered_step: list[int]) -> None:
         """Ground truth, for scoring only: which true target each detection found."""
@@ -418,7 +420,7 @@ class Episode:
                                          precision=p.edge_precision)
         return list(self.edge_net.predict(np.stack([s.rgb for _, _, s in batch])))
 
-    def _feed_talkers(self, batch) -> None:
+    def _feed_talkers(self, batch, t: float) -> None:
         if self.cfg.run.mode == "raw":
             for i, _frame, seen in batch:
                 self.talkers[i].on_frame(seen.rgb, seen.depth)
@@ -427,6 +429,7 @@ class Episode:
             probs = self._edge_probabilities(batch)
         for (i, frame, seen), prob in zip(batch, probs):
             self._feed_talker(i, seen, prob)
+            self._relocalize(i, t)
 
     def _feed_talker(self, i: int, seen, prob: np.ndarray) -> None:
         """The semantics this frame adds to robot i's next messages."""
@@ -445,6 +448,19 @@ class Episode:
             pts, conf = self.anchors.extract(static, self.camera.K, a.pose, rb.cam_x, rb.cam_z, stride=2)
             talker.on_anchors(pts, conf)
             a.know.scene.add_own_anchors(pts, conf)
+        self._last_anchors[i] = pts
+
+    def _relocalize(self, i: int, t: float) -> None:
+        """Robot i's position fix from its teammates' anchors (scene/relocalize.py), when due."""
+        a = self.agents[i]
+        reloc = a.know.scene.relocalizer
+        if reloc is None or not reloc.due(t, a.cov):
+            return
+        with self.prof.stage("fusion"):
+            fix = reloc.fix(t, self._last_anchors[i], a.pose[:2], a.cov)
+            if fix is not None:
+                self.sensing[i].position_fix(fix, a)
+                a.events.append(f"fix:{fix.shift[0]:+.2f}:{fix.shift[1]:+.2f}")
 
     def _act(self, t: float, step: int, delivered_step: list[int]) -> None:
         for i, a in enumerate(self.agents):

@@ -111,6 +111,12 @@ class RealisticSensing:
         dets = [d for d in dets if not_a_target_place(agent, d.xyz) is None]
         return Seen(rgb, depth, dets, targets, team | self._teammate_pixels(depth, pose, agent))
 
+    def position_fix(self, fix, agent) -> None:
+        """Fuse a position fix (scene/relocalize.py) into the filter; the agent believes the
+        result."""
+        self.loc.position_fix(fix.z, fix.R)
+        agent.pose, agent.cov = tuple(self.loc.pose_ekf), self.loc.cov
+
     def _teammate_pixels(self, depth, pose, agent) -> np.ndarray:
         """Pixels whose point lies near a teammate's last known position."""
         mates = [m.xy for j, m in agent.know.teammates.items() if j != agent.id and not agent.silent(m)]

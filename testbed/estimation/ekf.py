@@ -127,6 +127,27 @@ class PoseEKF:
         H[0, 2] = 1.0
         return self._update([yaw], [[var]], lambda x: H, lambda x: x[2:3].copy(), gate=HEADING_GATE_CHI2)
 
+    def update_position_ci(self, z, R) -> float:
+        """Position measurement (x, y) whose error may be correlated with the filter's in ways
+        nobody tracks (a teammate's map may hold what it learnt from me): covariance
+        intersection. omega weighs the filter against the measurement, chosen to minimise the
+        determinant of the fused position covariance; the update is then a Kalman update with
+        the position's covariance divided by omega and R by (1 - omega), consistent whatever
+        the correlation. Only the position's part of the state covariance is inflated (P grows
+        by (1/omega - 1) P H' Pxx^-1 H P): the heading and the clone keep their variance given
+        the position, so repeated fixes do not inflate what they do not measure. Returns omega."""
+        P = self.kf.P
+        A = np.linalg.inv(P[:2, :2])
+        B = np.linalg.inv(np.asarray(R, float))
+        omegas = np.linspace(0.02, 0.98, 49)
+        w = float(omegas[np.argmax([np.linalg.det(o * A + (1 - o) * B) for o in omegas])])
+        H = np.zeros((2, self.n))
+        H[:, :2] = np.eye(2)
+        PH = P[:, :2]
+        self.kf.P = P + (1 / w - 1) * PH @ A @ PH.T
+        self._update(z, np.asarray(R, float) / (1 - w), lambda x: H, lambda x: x[:2].copy(), gate=np.inf)
+        return w
+
     def inflate_heading(self, var: float) -> None:
         """Add var to the heading's variance: evidence that the heading is off by more than
         the filter believes (the Manhattan heading's confirmed correction)."""
@@ -155,7 +176,7 @@ class PoseEKF:
     def _update(self, z, R, HJacobian, Hx, gate: float | None = None) -> bool:
         z = np.asarray(z, float).reshape(-1, 1)
         R = np.asarray(R, float)
-        residual = _wrap_residual if len(z) == 3 else _wrap_heading
+        residual = {3: _wrap_residual, 1: _wrap_heading}.get(len(z), np.subtract)
         H = HJacobian(self.kf.x)
         y = residual(z.copy(), Hx(self.kf.x))
         S = H @ self.kf.P @ H.T + R

@@ -373,6 +373,11 @@ class Localizer:
         self._reset_interval()
         return res
 
+    def position_fix(self, z, R) -> float:
+        """A position measurement from outside (a teammate's map, scene/relocalize.py), fused
+        by covariance intersection; returns its weight omega on the filter."""
+        return self.ekf.update_position_ci(z, R)
+
     def _heading_update(self, res: IcpResult) -> None:
         """Manhattan-world heading (estimation/manhattan.py): the dominant wall direction of a
         frame is an absolute heading measurement modulo 90 degrees. It stops the heading drift

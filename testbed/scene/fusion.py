@@ -55,6 +55,8 @@ class Fusion:
             # register first, so everything else in this message uses the new correction
             a.know.scene.receive_anchors(sender, msg.anchors.points, msg.anchors.conf, t,
                                          frame_offset_cov(h.cov, a.cov))
+            if a.know.scene.relocalizer is not None:
+                a.know.scene.relocalizer.add_reference(msg.anchors.points, h.cov)
         hx, hy = self._xy(sender, (h.x, h.y))[0]
         mate = a.know.teammates.get(sender)
         if mate is None:

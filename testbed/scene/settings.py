@@ -41,3 +41,22 @@ class SceneConfig(Section):
         "the two robots' views of the overlap")
     align_gate_floor_rad: float = Field(
         0.02, gt=0, description="std added to both heading variances in the gate on a correction's turn")
+    relocalize: bool = Field(
+        True, description="with align on (semantic mode, estimated poses): fix my own position by "
+        "registering my current anchors against teammates' anchors placed with a much smaller pose "
+        "covariance than mine, fused by covariance intersection (scene/relocalize.py)")
+    relocalize_period_s: float = Field(1.0, ge=0, description="try a position fix at most this often")
+    relocalize_confirm_s: float = Field(
+        3.0, gt=0, description="a registration becomes a fix when the next, at most this much later, agrees")
+    relocalize_agree_m: float = Field(0.15, gt=0, description="within this of each other")
+    relocalize_min_std_m: float = Field(
+        0.3, ge=0, description="try only when my position std (worst direction) is at least this")
+    relocalize_ref_ratio: float = Field(
+        0.25, gt=0, le=1, description="use references placed with at most this share of my position "
+        "variance (0.25: half my std)")
+    relocalize_ref_max_std_m: float = Field(
+        0.15, gt=0, description="and only references placed with a position std of at most this")
+    relocalize_sigma_m: float = Field(
+        0.2, gt=0, description="std added to the references' placement std: registration error and "
+        "both robots' heading errors times range (at 2x noise fixes were 0.05-0.1 m off the truth, "
+        "some 0.4-0.5 m; 0.05 here let those make robots confident and their anchors references)")

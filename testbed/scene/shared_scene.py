@@ -411,7 +411,11 @@ class FrameAligner:
 class SharedScene:
     """One robot's shared scene, in its own estimated frame."""
 
-    def __init__(self, cfg: SceneConfig, size: tuple[float, float]):
+    def __init__(self, cfg: SceneConfig, size: tuple[float, float], relocalize: bool = False):
+        """relocalize: the owner's pose is estimated, so teammates' anchors can fix it
+        (cfg.align and cfg.relocalize on; scene/relocalize.py)."""
+        from testbed.scene.relocalize import Relocalizer   # it builds on this module
+
         self.cfg = cfg
         self.size = (float(size[0]), float(size[1]))
         self._own = VoxelAnchors(cfg.voxel_m, cfg.max_anchors)    # registration reference
@@ -419,6 +423,7 @@ class SharedScene:
         self._edges = EdgeLayer(self.size, cfg.edge_cell_m)
         self.aligner = FrameAligner(cfg)
         self._last_align: dict[int, float] = {}
+        self.relocalizer = Relocalizer(cfg) if relocalize and cfg.align and cfg.relocalize else None
 
     # ------------------------------------------------------------------ anchors
 

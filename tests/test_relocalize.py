@@ -1,0 +1,114 @@
+"""Cooperative localization: the best-placed reference per voxel, a position fix from a
+teammate's anchors, and the covariance-intersection update that fuses it."""
+import numpy as np
+import pytest
+
+from testbed.estimation.ekf import PoseEKF
+from testbed.scene.relocalize import ReferenceAnchors, Relocalizer
+from testbed.scene.settings import SceneConfig
+
+
+def walls(corner=(5.0, 5.0), length=4.0, step=0.1, both=True) -> np.ndarray:
+    """Anchors on one or two perpendicular vertical walls meeting at corner."""
+    s = np.arange(0.0, length, step)
+    z = np.arange(0.2, 1.6, 0.3)
+    cx, cy = corner
+    pts = [np.column_stack([cx + np.full_like(s, 0.0), cy + s, np.full_like(s, h)]) for h in z]
+    if both:
+        pts += [np.column_stack([cx + s, cy + np.full_like(s, 0.0), np.full_like(s, h)]) for h in z]
+    return np.concatenate(pts)
+
+
+def test_references_keep_the_best_placed_anchor_per_voxel_and_stay_bounded():
+    refs = ReferenceAnchors(0.2, 1000)
+    p = np.array([[1.05, 1.05, 0.5]])
+    refs.add(p, 0.5)
+    refs.add(p + 0.02, 0.1)      # same voxel, better placed: replaces it
+    refs.add(p + 0.04, 0.3)      # same voxel, worse: ignored
+    assert len(refs) == 1 and refs.var[0] == 0.1
+    assert np.allclose(refs.points[0], p[0] + 0.02)
+    refs.add(np.array([[np.nan, 0.0, 0.0]]), 0.0)
+    assert len(refs) == 1
+    small = ReferenceAnchors(0.2, 3)
+    small.add(np.array([[0.1, 0.1, 0.1], [1.1, 0.1, 0.1]]), 0.4)
+    small.add(np.array([[2.1, 0.1, 0.1], [3.1, 0.1, 0.1]]), 0.1)
+    assert len(small) == 3 and sorted(small.var) == [0.1, 0.1, 0.4]   # the worst placed went
+    pts, var = small.better_than(0.2)
+    assert len(pts) == 2 and np.all(var <= 0.2)
+
+
+def test_a_fix_recovers_my_offset_from_well_placed_references():
+    cfg = SceneConfig()
+    reloc = Relocalizer(cfg)
+    truth = walls()
+    reloc.add_reference(truth, np.diag([0.01 ** 2, 0.01 ** 2, 1e-4]))
+    offset = np.array([0.4, -0.3])                      # my frame has drifted by this
+    mine = truth + np.r_[offset, 0.0]
+    my_xy = np.array([7.0, 7.0]) + offset
+    cov = np.diag([0.5 ** 2, 0.5 ** 2])
+    assert reloc.fix(10.0, mine, my_xy, cov) is None          # a candidate, to be confirmed
+    fix = reloc.fix(11.0, mine, my_xy, cov)                   # the next view agrees
+    assert fix is not None and reloc.accepted == 1
+    assert fix.shift == pytest.approx(-offset, abs=0.02)
+    assert fix.z == pytest.approx([7.0, 7.0], abs=0.02)
+    assert fix.R[0, 0] == pytest.approx(0.01 ** 2 + cfg.relocalize_sigma_m ** 2)
+
+
+def test_a_registration_the_next_view_contradicts_is_not_a_fix():
+    cfg = SceneConfig()
+    reloc = Relocalizer(cfg)
+    truth = walls()
+    reloc.add_reference(truth, np.diag([1e-4, 1e-4]))
+    cov = np.diag([0.5 ** 2, 0.5 ** 2])
+    assert reloc.fix(0.0, truth + [0.4, 0.0, 0.0], (7.0, 7.0), cov) is None
+    assert reloc.fix(1.0, truth + [0.0, 0.4, 0.0], (7.0, 7.0), cov) is None   # disagrees
+    late = 1.0 + cfg.relocalize_confirm_s + 0.5
+    assert reloc.fix(late, truth + [0.0, 0.4, 0.0], (7.0, 7.0), cov) is None  # too late to confirm
+    assert reloc.fix(late + 1.0, truth + [0.0, 0.4, 0.0], (7.0, 7.0), cov) is not None
+
+
+def test_no_fix_from_references_placed_no_better_than_me_or_from_one_wall():
+    reloc = Relocalizer(SceneConfig())
+    truth = walls()
+    reloc.add_reference(truth, np.diag([0.4 ** 2, 0.4 ** 2]))     # as unsure as I am
+    mine = truth + [0.3, 0.0, 0.0]
+    assert reloc.fix(0.0, mine, (7.0, 7.0), np.diag([0.5 ** 2, 0.5 ** 2])) is None
+    one = Relocalizer(SceneConfig())
+    wall = walls(both=False)
+    one.add_reference(wall, np.diag([1e-4, 1e-4]))
+    # one wall pins only the direction across it: the fit could slide along it
+    assert one.fix(0.0, wall + [0.3, 0.2, 0.0], (7.0, 7.0), np.diag([0.5 ** 2, 0.5 ** 2])) is None
+
+
+def test_a_fix_far_beyond_both_covariances_is_refused():
+    reloc = Relocalizer(SceneConfig())
+    truth = walls()
+    reloc.add_reference(truth, np.diag([1e-4, 1e-4]))
+    # 0.6 m off while I believe myself within 0.16 m std: not plausible, not fused
+    assert reloc.fix(0.0, truth + [0.6, 0.0, 0.0], (7.0, 7.0), np.diag([0.16 ** 2, 0.16 ** 2])) is None
+
+
+def test_due_only_after_the_period_and_when_uncertain():
+    cfg = SceneConfig()
+    reloc = Relocalizer(cfg)
+    unsure, sure = np.diag([0.3 ** 2, 0.3 ** 2]), np.diag([0.05 ** 2, 0.05 ** 2])
+    assert reloc.due(0.0, unsure) and not reloc.due(0.0, sure)
+    reloc.fix(0.0, np.zeros((0, 3)), (0.0, 0.0), unsure)
+    assert not reloc.due(cfg.relocalize_period_s / 2, unsure)
+    assert reloc.due(cfg.relocalize_period_s, unsure)
+
+
+def test_covariance_intersection_moves_towards_the_fix_and_never_overcounts_it():
+    ekf = PoseEKF((0.0, 0.0, 0.0), np.diag([1.0, 1.0, 0.01]))
+    z, R = np.array([0.5, -0.5]), np.diag([0.04, 0.04])
+    w = ekf.update_position_ci(z, R)
+    assert 0 < w < 1
+    assert ekf.pose[:2] == pytest.approx(z, abs=0.1)        # mostly the far better fix
+    # the same fix again and again: a Kalman update would shrink the covariance without
+    # bound; covariance intersection never goes below what the fix itself says
+    for _ in range(20):
+        ekf.update_position_ci(z, R)
+    assert np.linalg.det(ekf.cov[:2, :2]) >= 0.99 * np.linalg.det(R)
+    assert ekf.pose[:2] == pytest.approx(z, abs=1e-3)
+    assert np.all(np.linalg.eigvalsh(ekf.kf.P) > 0)
+    assert ekf.cov[2, 2] == pytest.approx(0.01)     # the heading, unmeasured, keeps its variance
