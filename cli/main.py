@@ -45,7 +45,8 @@ def progress_bar(total_steps: int, label: str):
 
 
 SUMMARY_KEYS = ["world", "mode", "perception", "robots", "seed", "completed", "steps", "targets_delivered",
-                "targets_total", "distance_m", "comm_bits", "ate_ekf_m", "ate_odom_m", "wall_s"]
+                "targets_total", "distance_m", "comm_bits", "ate_ekf_m", "ate_dead_reckoning_m", "ate_odom_m",
+                "wall_s"]
 
 
 def print_summary(metrics: dict, out: Path) -> None:

@@ -540,6 +540,8 @@ class Episode:
                 out[k] = _median([f[k] for f in fitted])
             out["edge_iou"] = _median([quality.edge_iou(s.edge_cells(), self.layout, self.cfg.scene.edge_cell_m)
                                        for s, _ in scenes])
+            if scenes[0][0].relocalizer is not None:   # cooperative localization (scene/relocalize.py)
+                out["position_fixes_by_robot"] = [s.relocalizer.accepted for s, _ in scenes]
         return out
 
     def _ate_metrics(self) -> dict:

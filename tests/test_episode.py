@@ -67,10 +67,13 @@ def test_trace_holds_the_filters_pose_spread(tmp_path):
     import numpy as np
     import pyarrow.parquet as pq
 
-    spread = {}
+    spread, metrics = {}, {}
     for mode in ("realistic", "ideal"):
         cfg = config.load("small", overrides=[f"perception.mode={mode}", "run.max_steps=12"], mode="none", robots=1)
-        run_to_dir(cfg, tmp_path / mode, plot=False)
+        metrics[mode] = run_to_dir(cfg, tmp_path / mode, plot=False)
         t = pq.read_table(tmp_path / mode / "trace.parquet").to_pydict()
         spread[mode] = np.array([t["sd_x_est"], t["sd_y_est"], t["sd_yaw_est"]])
     assert np.all(spread["realistic"][:, -1] > 0) and np.all(spread["ideal"] == 0)   # ideal: the true pose
+    ates = ("ate_ekf_m", "ate_odom_m", "ate_dead_reckoning_m", "ate_icp_m")
+    assert all(np.isfinite(metrics["realistic"][k]) and metrics["realistic"][k] > 0 for k in ates)
+    assert not any(k in metrics["ideal"] for k in ates)

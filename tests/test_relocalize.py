@@ -112,3 +112,24 @@ def test_covariance_intersection_moves_towards_the_fix_and_never_overcounts_it()
     assert ekf.pose[:2] == pytest.approx(z, abs=1e-3)
     assert np.all(np.linalg.eigvalsh(ekf.kf.P) > 0)
     assert ekf.cov[2, 2] == pytest.approx(0.01)     # the heading, unmeasured, keeps its variance
+
+
+def test_a_realistic_semantic_episode_fixes_positions_from_teammates(tmp_path):
+    import pyarrow.parquet as pq
+
+    from testbed import config
+    from testbed.runner import run_to_dir
+
+    # loose settings, so that a short run on `small` tries and makes fixes
+    loose = ["run.max_steps=30", "noise.scale=2.0", "scene.relocalize_min_std_m=0.0",
+             "scene.relocalize_ref_max_std_m=1.0", "scene.relocalize_ref_ratio=1.0",
+             "scene.relocalize_sigma_m=0.3", "scene.align_max_rmse_m=0.12"]
+    cfg = config.load("small", overrides=loose, mode="semantic", seed=1)
+    m = run_to_dir(cfg, tmp_path / "on", plot=False)
+    fixes = m["position_fixes_by_robot"]
+    assert len(fixes) == 2 and sum(fixes) > 0
+    events = pq.read_table(tmp_path / "on" / "trace.parquet").column("events").to_pylist()
+    assert sum(e.count("fix:") for e in events) == sum(fixes)
+    off = config.load("small", overrides=loose + ["scene.relocalize=false", "run.max_steps=3"],
+                      mode="semantic", seed=1)
+    assert "position_fixes_by_robot" not in run_to_dir(off, tmp_path / "off", plot=False)

@@ -15,10 +15,12 @@ heading, and a turn fitted to a small overlap is what throws far-away points off
 accepted registration is a candidate; when the next one, from a view at most
 `relocalize_confirm_s` later, agrees with it within `relocalize_agree_m`, their mean shift
 becomes a position measurement z = my position + the shift, with covariance the references'
-placement variance plus the registration's. Repeated fixes against the same references share their error, and a
-teammate may have been fixed from me: the filter fuses z by covariance intersection
-(estimation/ekf.py: PoseEKF.update_position_ci), which stays consistent whatever those
-correlations are.
+placement variance plus relocalize_sigma_m squared. Repeated fixes against the same
+references share their error, and a teammate may have been fixed from me: the filter fuses z
+by covariance intersection (estimation/ekf.py: PoseEKF.update_position_ci), which stays
+consistent whatever those correlations are. A fixed robot's covariance stays above that of
+its fix, so with relocalize_sigma_m above relocalize_ref_max_std_m its later anchors are never
+references: one wrong fix cannot spread through the team.
 """
 from __future__ import annotations
 
@@ -29,7 +31,7 @@ from scipy.spatial import cKDTree
 
 from testbed.scene.objects import worst_std
 from testbed.scene.settings import SceneConfig
-from testbed.scene.shared_scene import ICP_GATE0_M, MIN_FITNESS, _voxel_keys, planar_icp
+from testbed.scene.shared_scene import ICP_GATE0_M, MIN_FITNESS, voxel_keys, planar_icp
 
 FIX_GATE_CHI2 = 9.21     # chi2 2 dof 99 %: the shift against my covariance and the references'
 
@@ -60,7 +62,7 @@ class ReferenceAnchors:
         points = points[np.isfinite(points).all(axis=1)]
         if len(points) == 0 or not np.isfinite(var):
             return
-        keys = np.concatenate([self.keys, _voxel_keys(points, self.voxel)])
+        keys = np.concatenate([self.keys, voxel_keys(points, self.voxel)])
         pts = np.concatenate([self.points, points])
         var = np.concatenate([self.var, np.full(len(points), float(var))])
         order = np.lexsort((var, keys))          # by key, then the best placed first

@@ -99,7 +99,7 @@ def _wrap(a):
     return (np.asarray(a) + np.pi) % (2 * np.pi) - np.pi
 
 
-def _voxel_keys(points: np.ndarray, voxel: float) -> np.ndarray:
+def voxel_keys(points: np.ndarray, voxel: float) -> np.ndarray:
     """One int64 per voxel index triple (21 bits per axis, two's complement wrapped)."""
     ijk = np.floor(points / voxel).astype(np.int64) & 0x1FFFFF
     return (ijk[:, 0] << 42) | (ijk[:, 1] << 21) | ijk[:, 2]
@@ -129,7 +129,7 @@ class VoxelAnchors:
         if len(points) == 0:
             return
         w = np.maximum(conf, MIN_WEIGHT)
-        keys = np.concatenate([self.keys, _voxel_keys(points, self.voxel)])
+        keys = np.concatenate([self.keys, voxel_keys(points, self.voxel)])
         wsum = np.concatenate([self.wsum, w])
         psum = np.concatenate([self.psum, points * w[:, None]])
         cmax = np.concatenate([self.cmax, conf])
