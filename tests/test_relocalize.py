@@ -37,6 +37,16 @@ def test_references_keep_the_best_placed_anchor_per_voxel_and_stay_bounded():
     assert len(pts) == 2 and np.all(var <= 0.2)
 
 
+def test_anchors_placed_worse_than_any_fix_may_use_are_not_kept():
+    cfg = SceneConfig()
+    reloc = Relocalizer(cfg)
+    loose = (cfg.relocalize_ref_max_std_m * 1.1) ** 2
+    reloc.add_reference(walls(), np.diag([loose, loose]))
+    assert len(reloc.refs) == 0
+    reloc.add_reference(walls(), np.diag([0.01, 0.01]))
+    assert len(reloc.refs) > 0
+
+
 def test_a_fix_recovers_my_offset_from_well_placed_references():
     cfg = SceneConfig()
     reloc = Relocalizer(cfg)

@@ -89,8 +89,12 @@ class Relocalizer:
 
     def add_reference(self, points: np.ndarray, cov) -> None:
         """A teammate's anchors as it sent them (its frame) and its position covariance
-        then (its header: at or after their placement, so no smaller than theirs)."""
-        self.refs.add(points, worst_std(np.asarray(cov, float)[:2, :2]) ** 2)
+        then (its header: at or after their placement, so no smaller than theirs). Anchors
+        placed worse than any fix may use (relocalize_ref_max_std_m) are not kept: most
+        messages after the first minute are such, and the store stays small."""
+        var = worst_std(np.asarray(cov, float)[:2, :2]) ** 2
+        if var <= self.cfg.relocalize_ref_max_std_m ** 2:
+            self.refs.add(points, var)
 
     def due(self, t: float, my_cov) -> bool:
         """Time for another try: the period has passed and I am uncertain enough to gain."""
