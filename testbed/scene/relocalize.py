@@ -64,11 +64,11 @@ class ReferenceAnchors:
             return
         keys = np.concatenate([self.keys, voxel_keys(points, self.voxel)])
         pts = np.concatenate([self.points, points])
-        var = np.concatenate([self.var, np.full(len(points), float(var))])
-        order = np.lexsort((var, keys))          # by key, then the best placed first
-        keys, pts, var = keys[order], pts[order], var[order]
+        variances = np.concatenate([self.var, np.full(len(points), float(var))])
+        order = np.lexsort((variances, keys))          # by key, then the best placed first
+        keys, pts, variances = keys[order], pts[order], variances[order]
         first = np.r_[True, keys[1:] != keys[:-1]]
-        self.keys, self.points, self.var = keys[first], pts[first], var[first]
+        self.keys, self.points, self.var = keys[first], pts[first], variances[first]
         if len(self.keys) > self.max_voxels:
             keep = np.sort(np.lexsort((self.keys, self.var))[: self.max_voxels])
             self.keys, self.points, self.var = self.keys[keep], self.points[keep], self.var[keep]
