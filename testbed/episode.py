@@ -448,6 +448,8 @@ class Episode:
             pts, conf = self.anchors.extract(static, self.camera.K, a.pose, rb.cam_x, rb.cam_z, stride=2)
             talker.on_anchors(pts, conf)
             a.know.scene.add_own_anchors(pts, conf)
+            if a.know.scene.relocalizer is not None and self.cfg.scene.relocalize_own:
+                a.know.scene.relocalizer.add_reference(pts, a.cov)
         self._last_anchors[i] = pts
 
     def _relocalize(self, i: int, t: float) -> None:

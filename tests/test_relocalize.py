@@ -143,3 +143,17 @@ def test_a_realistic_semantic_episode_fixes_positions_from_teammates(tmp_path):
     off = config.load("small", overrides=loose + ["scene.relocalize=false", "run.max_steps=3"],
                       mode="semantic", seed=1)
     assert "position_fixes_by_robot" not in run_to_dir(off, tmp_path / "off", plot=False)
+
+
+def test_own_anchors_become_references_only_when_asked(monkeypatch):
+    from testbed import config
+    from testbed.episode import Episode
+
+    seen = []
+    monkeypatch.setattr(Relocalizer, "add_reference", lambda self, p, cov: seen.append(len(p)))
+    for own in (False, True):
+        seen.clear()
+        cfg = config.load("small", overrides=["run.max_steps=2", f"scene.relocalize_own={str(own).lower()}"],
+                          mode="semantic", robots=1)
+        Episode(cfg).run()     # one robot: no teammate sends anything, so only its own anchors
+        assert (len(seen) > 0) == own

@@ -45,6 +45,9 @@ class SceneConfig(Section):
         True, description="with align on (semantic mode, estimated poses): fix my own position by "
         "registering my current anchors against teammates' anchors placed with a much smaller pose "
         "covariance than mine, fused by covariance intersection (scene/relocalize.py)")
+    relocalize_own: bool = Field(
+        False, description="also take my own anchors as references (loop closure on what I mapped "
+        "while I was surer of my position); off: teammates' anchors only, cooperative localization")
     relocalize_period_s: float = Field(1.0, ge=0, description="try a position fix at most this often")
     relocalize_confirm_s: float = Field(
         3.0, gt=0, description="a registration becomes a fix when the next, at most this much later, agrees")
