@@ -254,7 +254,6 @@ class Episode:
         self.radio = Radio(cfg, len(self.agents), self.seeds.channel, fifo=raw)
         p = cfg.perception
         self.anchors = SparseAnchors(p.anchor_voxel_m, p.anchor_budget, max_range=cfg.sensors.camera.max_range_m)
-        self._last_anchors: dict[int, np.ndarray] = {}   # robot -> its latest frame's anchors
         self.talkers, self.fusions = [], []
         for a, rb in zip(self.agents, self.robots):
             if raw:
@@ -428,11 +427,10 @@ class Episode:
         with self.prof.stage("edges"):
             probs = self._edge_probabilities(batch)
         for (i, frame, seen), prob in zip(batch, probs):
-            self._feed_talker(i, seen, prob)
-            self._relocalize(i, t)
+            self._relocalize(i, t, self._feed_talker(i, seen, prob))
 
-    def _feed_talker(self, i: int, seen, prob: np.ndarray) -> None:
-        """The semantics this frame adds to robot i's next messages."""
+    def _feed_talker(self, i: int, seen, prob: np.ndarray) -> np.ndarray:
+        """The semantics this frame adds to robot i's next messages; returns its anchors."""
         from testbed.perception.edges import bev_cells_to_world, edge_bev
 
         talker, a, rb = self.talkers[i], self.agents[i], self.robots[i]
@@ -448,18 +446,20 @@ class Episode:
             pts, conf = self.anchors.extract(static, self.camera.K, a.pose, rb.cam_x, rb.cam_z, stride=2)
             talker.on_anchors(pts, conf)
             a.know.scene.add_own_anchors(pts, conf)
-            if a.know.scene.relocalizer is not None and self.cfg.scene.relocalize_own:
-                a.know.scene.relocalizer.add_reference(pts, a.cov)
-        self._last_anchors[i] = pts
+        return pts
 
-    def _relocalize(self, i: int, t: float) -> None:
-        """Robot i's position fix from its teammates' anchors (scene/relocalize.py), when due."""
+    def _relocalize(self, i: int, t: float, anchors: np.ndarray) -> None:
+        """Robot i's position fix from its teammates' anchors (scene/relocalize.py), when due;
+        anchors: what it placed from this frame."""
         a = self.agents[i]
         reloc = a.know.scene.relocalizer
-        if reloc is None or not reloc.due(t, a.cov):
+        if reloc is None:
+            return
+        reloc.add_own(anchors, a.cov)
+        if not reloc.due(t, a.cov):
             return
         with self.prof.stage("fusion"):
-            fix = reloc.fix(t, self._last_anchors[i], a.pose[:2], a.cov)
+            fix = reloc.fix(t, anchors, a.pose[:2], a.cov)
             if fix is not None:
                 self.sensing[i].position_fix(fix, a)
                 a.events.append(f"fix:{fix.shift[0]:+.2f}:{fix.shift[1]:+.2f}")

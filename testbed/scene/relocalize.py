@@ -41,7 +41,6 @@ class PositionFix:
     z: np.ndarray        # my position (x, y) as the references have it
     R: np.ndarray        # 2x2 covariance of z
     shift: np.ndarray    # z minus my position estimate
-    matched: int         # my anchors matched to a reference
 
 
 class ReferenceAnchors:
@@ -84,7 +83,7 @@ class Relocalizer:
         self.cfg = cfg
         self.refs = ReferenceAnchors(cfg.voxel_m, cfg.max_anchors)
         self.last_t = -np.inf
-        self.tried = self.accepted = 0
+        self.accepted = 0
         self._candidate: tuple[float, np.ndarray] | None = None   # (time, shift) to confirm
 
     def add_reference(self, points: np.ndarray, cov) -> None:
@@ -95,6 +94,12 @@ class Relocalizer:
         var = worst_std(np.asarray(cov, float)[:2, :2]) ** 2
         if var <= self.cfg.relocalize_ref_max_std_m ** 2:
             self.refs.add(points, var)
+
+    def add_own(self, points: np.ndarray, my_cov) -> None:
+        """My own anchors of this frame: references too with relocalize_own (loop closure on
+        what I mapped while I was surer of my position)."""
+        if self.cfg.relocalize_own:
+            self.add_reference(points, my_cov)
 
     def due(self, t: float, my_cov) -> bool:
         """Time for another try: the period has passed and I am uncertain enough to gain."""
@@ -119,7 +124,6 @@ class Relocalizer:
         Q, qvar = Q[near], qvar[near]
         if len(Q) < need:
             return None
-        self.tried += 1
         reg = planar_icp(P, Q, solve_yaw=False)
         if (reg is None or reg.matched < need or reg.fitness < MIN_FITNESS
                 or reg.rmse > c.align_max_rmse_m or reg.constraint < c.align_min_constraint):
@@ -138,4 +142,4 @@ class Relocalizer:
         self._candidate = None
         shift = 0.5 * (shift + cand[1])
         self.accepted += 1
-        return PositionFix(np.asarray(my_xy, float)[:2] + shift, R, shift, reg.matched)
+        return PositionFix(np.asarray(my_xy, float)[:2] + shift, R, shift)
