@@ -1,5 +1,5 @@
-"""`testbed edges`: train the PiDiNet Tiny edge model on simulated images, score it, and
-write edge maps of image files as the official implementation does.
+"""`testbed edges`: train the PiDiNet Tiny edge model on simulated images, score it,
+write edge maps of image files as the official implementation does, and compare such maps.
 Heavy modules (torch, pybullet) are imported inside the commands."""
 from __future__ import annotations
 
@@ -13,7 +13,7 @@ EVAL_SEED = 1_000_003   # keep equal to testbed.perception.edge_train.EVAL_SEED
 
 @click.group()
 def edges():
-    """PiDiNet edge model: train on simulated views, evaluate against Canny."""
+    """PiDiNet edge model: train on simulated views, evaluate against Canny, predict, compare."""
 
 
 @edges.command()
@@ -108,6 +108,31 @@ def predict(images, checkpoint, variant, out):
             rgb = np.asarray(im.convert("RGB"))
         Image.fromarray(official_edge_map(model, rgb)).save(Path(out) / name)
         click.echo(Path(out) / name)
+
+
+@edges.command()
+@click.argument("ours", type=click.Path(file_okay=False))
+@click.argument("reference", type=click.Path(file_okay=False))
+@click.option("--tolerance", default=1, show_default=True, type=click.IntRange(0, 255),
+              help="largest grey-level difference a pixel may have (1 allows float rounding at "
+                   "the uint8 truncation)")
+def compare(ours, reference, tolerance):
+    """Compare edge maps of OURS (from `testbed edges predict`) with REFERENCE maps of the same
+    images from the official implementation, matched by file name; exit 1 if any differs."""
+    from testbed.perception.edge_compare import EdgeCompareError, compare_edge_maps
+
+    try:
+        rows = compare_edge_maps(ours, reference)
+    except EdgeCompareError as e:
+        raise click.ClickException(str(e)) from None
+    click.echo(f"{'image':28s} {'max diff':>8s} {'mean diff':>9s} {'pixels differing':>16s}")
+    for r in rows:
+        flag = "" if r.agrees(tolerance) else "  DIFFERS"
+        click.echo(f"{r.name[:28]:28s} {r.max_diff:8d} {r.mean_diff:9.4f} {100 * r.differing:15.3f}%{flag}")
+    bad = sum(not r.agrees(tolerance) for r in rows)
+    click.echo(f"{len(rows) - bad} of {len(rows)} edge maps agree within {tolerance} grey level(s)")
+    if bad:
+        raise SystemExit(1)
 
 
 if __name__ == "__main__":   # python -m testbed.cli.edges_cmd, before the group is registered
