@@ -79,7 +79,9 @@ def clouds():
 
 
 def own_scene(mine, cfg=None):
-    scene = SharedScene(cfg or SceneConfig(), SIZE)
+    """My scene; by default with rotating corrections (align_yaw), which most alignment tests
+    exercise: shift-only, the default, is the case without the turn."""
+    scene = SharedScene(cfg or SceneConfig(align_yaw=True), SIZE)
     scene.add_own_anchors(*mine)
     return scene
 

@@ -19,8 +19,9 @@ placement variance plus relocalize_sigma_m squared. Repeated fixes against the s
 references share their error, and a teammate may have been fixed from me: the filter fuses z
 by covariance intersection (estimation/ekf.py: PoseEKF.update_position_ci), which stays
 consistent whatever those correlations are. A fixed robot's covariance stays above that of
-its fix, so with relocalize_sigma_m above relocalize_ref_max_std_m its later anchors are never
-references: one wrong fix cannot spread through the team.
+its fix, so with relocalize_sigma_m at least relocalize_ref_max_std_m (the references' own
+variance is never zero) its later anchors are never references: one wrong fix cannot spread
+through the team.
 """
 from __future__ import annotations
 

@@ -6,7 +6,11 @@ from testbed.settings_base import Section
 
 class SceneConfig(Section):
     align: bool = True
-    align_yaw: bool = Field(True, description="corrections rotate as well as shift (false: shift only)")
+    align_yaw: bool = Field(
+        False, description="corrections rotate as well as shift (false, the default: shift only; the "
+        "gyro and the Manhattan heading hold every robot's yaw to about a degree, and turns fitted to "
+        "small overlaps threw far reports off: at 2x noise shift-only kept every duplicate entity "
+        "under 3 steps, where rotating corrections let one last 25)")
     voxel_m: float = Field(0.2, gt=0, description="anchor fusion voxel")
     max_anchors: int = Field(20000, ge=100)
     object_gate_m: float = Field(1.0, gt=0, description="epsilon_o: same label within this is one object")
@@ -53,13 +57,16 @@ class SceneConfig(Section):
         3.0, gt=0, description="a registration becomes a fix when the next, at most this much later, agrees")
     relocalize_agree_m: float = Field(0.15, gt=0, description="within this of each other")
     relocalize_min_std_m: float = Field(
-        0.3, ge=0, description="try only when my position std (worst direction) is at least this")
+        0.2, ge=0, description="try only when my position std (worst direction) is at least this "
+        "(0.3 at 2x noise: fused anchors 0.228 against 0.189 m, 10 seeds; see docs/NOTES.md)")
     relocalize_ref_ratio: float = Field(
         0.25, gt=0, le=1, description="use references placed with at most this share of my position "
         "variance (0.25: half my std)")
     relocalize_ref_max_std_m: float = Field(
         0.15, gt=0, description="and only references placed with a position std of at most this")
     relocalize_sigma_m: float = Field(
-        0.2, gt=0, description="std added to the references' placement std: registration error and "
+        0.15, gt=0, description="std added to the references' placement std: registration error and "
         "both robots' heading errors times range (at 2x noise fixes were 0.05-0.1 m off the truth, "
-        "some 0.4-0.5 m; 0.05 here let those make robots confident and their anchors references)")
+        "some 0.4-0.5 m). Keep it at least relocalize_ref_max_std_m, so that a robot's fixes never "
+        "make its own anchors references and one wrong fix cannot spread: 0.1 (below it) gave worse "
+        "anchors, objects and ATE than 0.15 at 2x noise, and 0.05 made robots confident on wrong fixes")
