@@ -265,7 +265,7 @@ class Episode:
             else:
                 talker = SemanticTalker(a, self.radio, cfg)
                 a.know.scene = SharedScene(cfg.scene, cfg.world.size,
-                                           relocalize=cfg.perception.mode == "realistic")
+                                           estimated_poses=cfg.perception.mode == "realistic")
                 self.fusions.append(Fusion(a, talker))
             self.talkers.append(talker)
 

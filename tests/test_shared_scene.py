@@ -200,6 +200,21 @@ def test_align_off_stays_identity(clouds):
     np.testing.assert_array_equal(aligner.apply_xy(1, P[:, :2]), P[:, :2])
 
 
+def test_true_poses_need_no_alignment_nor_fixes(clouds):
+    """Ideal perception: every frame is the world frame, so a registration could only add its
+    own error; the scene neither aligns nor relocalizes, whatever cfg.align says."""
+    _, mine, theirs, _ = clouds
+    P = to_frame(offset(0.4, -0.3, 0.0, np.array([19.0, 10.0])), theirs[0])
+    scene = SharedScene(SceneConfig(), SIZE, estimated_poses=False)
+    scene.add_own_anchors(*mine)
+    assert scene.relocalizer is None
+    assert not any(scene.receive_anchors(1, P, np.ones(len(P)), t=10.0 * k) for k in range(3))
+    np.testing.assert_array_equal(scene.aligner.transform(1), np.eye(3))
+    estimated = own_scene(mine, SceneConfig())
+    assert estimated.relocalizer is not None
+    assert any(estimated.receive_anchors(1, P, np.ones(len(P)), t=10.0 * k) for k in range(3))
+
+
 def test_apply_helpers_agree_with_the_transform():
     aligner = FrameAligner(SceneConfig())
     aligner._params[4] = np.array([1.0, -2.0, np.pi / 2])

@@ -411,9 +411,12 @@ class FrameAligner:
 class SharedScene:
     """One robot's shared scene, in its own estimated frame."""
 
-    def __init__(self, cfg: SceneConfig, size: tuple[float, float], relocalize: bool = False):
-        """relocalize: the owner's pose is estimated, so teammates' anchors can fix it
-        (cfg.align and cfg.relocalize on; scene/relocalize.py)."""
+    def __init__(self, cfg: SceneConfig, size: tuple[float, float], estimated_poses: bool = True):
+        """estimated_poses: every robot acts on its estimated pose, so frames drift apart and
+        need aligning (cfg.align), and teammates' anchors can fix this robot's position
+        (cfg.relocalize; scene/relocalize.py). False (ideal perception: true poses): every
+        frame is the world frame, and a registration could only add its own error, so
+        neither runs."""
         from testbed.scene.relocalize import Relocalizer   # it builds on this module
 
         self.cfg = cfg
@@ -421,9 +424,9 @@ class SharedScene:
         self._own = VoxelAnchors(cfg.voxel_m, cfg.max_anchors)    # registration reference
         self._all = VoxelAnchors(cfg.voxel_m, cfg.max_anchors)    # own + teammates
         self._edges = EdgeLayer(self.size, cfg.edge_cell_m)
-        self.aligner = FrameAligner(cfg)
+        self.aligner = FrameAligner(cfg if estimated_poses else cfg.model_copy(update={"align": False}))
         self._last_align: dict[int, float] = {}
-        self.relocalizer = Relocalizer(cfg) if relocalize and cfg.align and cfg.relocalize else None
+        self.relocalizer = Relocalizer(cfg) if estimated_poses and cfg.align and cfg.relocalize else None
 
     # ------------------------------------------------------------------ anchors
 
