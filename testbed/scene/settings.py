@@ -5,7 +5,9 @@ from testbed.settings_base import Section
 
 
 class SceneConfig(Section):
-    align: bool = True
+    align: bool = Field(
+        True, description="register each teammate's anchors against mine and place its reports through "
+        "that frame correction; with estimated poses only (ideal perception's true poses need none)")
     align_yaw: bool = Field(
         False, description="corrections rotate as well as shift (false, the default: shift only; the "
         "gyro and the Manhattan heading hold every robot's yaw to about a degree, and turns fitted to "
