@@ -1,4 +1,7 @@
 """`testbed edges compare`: grey-level agreement of two folders of edge maps, by file stem."""
+import subprocess
+import sys
+
 import numpy as np
 from click.testing import CliRunner
 from PIL import Image
@@ -46,7 +49,6 @@ def test_unmatched_or_mismatched_maps_are_one_clear_error(tmp_path):
 
 
 def test_cli_error_has_no_traceback(tmp_path):
-    import subprocess, sys
     r = subprocess.run([sys.executable, "-m", "testbed", "edges", "compare", str(tmp_path / "a"), str(tmp_path)],
                        capture_output=True, text=True, timeout=120)
     assert r.returncode == 1 and "Traceback" not in r.stderr and "is not a folder" in r.stderr
