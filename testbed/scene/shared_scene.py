@@ -426,7 +426,7 @@ class SharedScene:
         self._edges = EdgeLayer(self.size, cfg.edge_cell_m)
         self.aligner = FrameAligner(cfg if estimated_poses else cfg.model_copy(update={"align": False}))
         self._last_align: dict[int, float] = {}
-        self.relocalizer = Relocalizer(cfg) if estimated_poses and cfg.align and cfg.relocalize else None
+        self.relocalizer = Relocalizer(cfg) if self.aligner.cfg.align and cfg.relocalize else None
 
     # ------------------------------------------------------------------ anchors
 
