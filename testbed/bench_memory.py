@@ -38,12 +38,12 @@ BASELINE_STEP = 100        # the issue's check: no growth after the first 100 st
 TOLERANCE_MIB = 16.0       # growth allowed beyond what the structures account for (allocator slack)
 TOP_SITES = 12             # allocation sites listed with heap=True
 # Estimated bytes per element of the structures that grow, for the accounting in the verdict.
-# Anchors: key int64, weight, 3 x position sum, max confidence (references: key, position,
-# variance). KISS-ICP 1.3's voxel hash map, measured in a fresh process: ~180 B a voxel (hash
+# Anchors: key int64, weight, 3 x position sum, max confidence, own age sum (references: key,
+# position, variance). KISS-ICP 1.3's voxel hash map, measured in a fresh process: ~180 B a voxel (hash
 # slot, point vector) and ~48 B a point.
 # Python rows: a pointer per column plus the floats they hold; a key tuple in a set ~150 B.
 # Snapshots are counted exactly.
-BYTES = {"scene_anchors": 48, "scene_own_anchors": 48, "scene_reference_anchors": 40,
+BYTES = {"scene_anchors": 56, "scene_own_anchors": 56, "scene_reference_anchors": 40,
          "icp_map_voxels": 180, "icp_map_points": 48,
          "ate_track_samples": 64, "entity_log_metric_rows": 9, "trace_rows_in_memory": 320,
          "entity_log_rows_in_memory": 120, "detection_score_samples": 60, "snapshot_bytes": 1,

@@ -15,6 +15,9 @@ follow a frame that slowly drifts instead of freezing on its first observations.
 Memory: at most cfg.max_anchors voxels per map (the scene keeps two: own anchors, the
 registration reference, and own + teammates'); beyond that the lowest max-confidence voxels
 are evicted (ties: lower accumulated weight first, then voxel key), the same for the same input.
+A position fix (scene/relocalize.py) moves my own observations in the fused map since my
+previous fix by their share of its shift (VoxelAnchors.move; cfg.fix_moves_map): each voxel
+also sums my observations' weight times their age since that fix, which is all the move needs.
 A teammate's anchors are fused once, under the correction current when they arrive: they
 were expressed in the sender's frame *of that time*, so re-projecting them later with a
 newer correction would be wrong as both frames drift on.
@@ -117,11 +120,14 @@ class VoxelAnchors:
         self.wsum = np.zeros(0)          # accumulated confidence weight
         self.psum = np.zeros((0, 3))     # weight * position
         self.cmax = np.zeros(0)          # max confidence seen
+        self.asum = np.zeros(0)          # weight * age of my own observations since my last fix
 
     def __len__(self) -> int:
         return len(self.keys)
 
-    def add(self, points: np.ndarray, conf: np.ndarray) -> None:
+    def add(self, points: np.ndarray, conf: np.ndarray, age: float | None = None) -> None:
+        """age: for my own observations, the time since my last position fix (or since the
+        start) [s], so that the next fix can move them (move); None: not mine to move."""
         points = np.asarray(points, dtype=np.float64).reshape(-1, 3)
         conf = np.asarray(conf, dtype=np.float64).reshape(-1)
         ok = np.isfinite(points).all(axis=1) & np.isfinite(conf)
@@ -129,10 +135,13 @@ class VoxelAnchors:
         if len(points) == 0:
             return
         w = np.maximum(conf, MIN_WEIGHT)
-        keys = np.concatenate([self.keys, voxel_keys(points, self.voxel)])
-        wsum = np.concatenate([self.wsum, w])
-        psum = np.concatenate([self.psum, points * w[:, None]])
-        cmax = np.concatenate([self.cmax, conf])
+        self._merge(np.concatenate([self.keys, voxel_keys(points, self.voxel)]),
+                    np.concatenate([self.wsum, w]), np.concatenate([self.psum, points * w[:, None]]),
+                    np.concatenate([self.cmax, conf]), np.concatenate([self.asum, w * (age or 0.0)]))
+        self._evict()
+
+    def _merge(self, keys, wsum, psum, cmax, asum) -> None:
+        """Sum the entries of equal keys into one voxel each, and cap their weight."""
         uniq, inv = np.unique(keys, return_inverse=True)   # sorted keys: a canonical order
         n = len(uniq)
         self.keys = uniq
@@ -140,13 +149,26 @@ class VoxelAnchors:
         self.psum = np.stack([np.bincount(inv, psum[:, k], n) for k in range(3)], axis=1)
         self.cmax = np.full(n, -1.0)
         np.maximum.at(self.cmax, inv, cmax)
+        self.asum = np.bincount(inv, asum, n)
         self._cap()
-        self._evict()
+
+    def move(self, shift_xy: np.ndarray, span_s: float) -> None:
+        """A position fix moved my pose by shift_xy, span_s after my last fix. My pose error
+        grew over that span from about nothing to the error the fix removed, so each own
+        observation since then moves by its share of the shift, age / span_s. The voxel sums
+        are linear in the positions, so this moves exactly those observations' part of each
+        voxel; voxels whose mean moves into another voxel merge with it."""
+        if len(self.keys) and span_s > 0:
+            self.psum[:, :2] += self.asum[:, None] * (np.asarray(shift_xy, float)[:2] / span_s)
+            self._merge(voxel_keys(self.psum / self.wsum[:, None], self.voxel), self.wsum, self.psum,
+                        self.cmax, np.zeros(len(self.keys)))
+        self.asum = np.zeros(len(self.keys))
 
     def _cap(self) -> None:
         scale = np.minimum(1.0, WEIGHT_CAP / self.wsum)
         self.wsum *= scale
         self.psum *= scale[:, None]
+        self.asum *= scale
 
     def _evict(self) -> None:
         if len(self.keys) <= self.max_voxels:
@@ -154,8 +176,8 @@ class VoxelAnchors:
         # keep the most confident; ties by weight then key, so eviction is deterministic
         order = np.lexsort((self.keys, -self.wsum, -self.cmax))
         keep = np.sort(order[: self.max_voxels])
-        self.keys, self.wsum, self.psum, self.cmax = (
-            self.keys[keep], self.wsum[keep], self.psum[keep], self.cmax[keep])
+        self.keys, self.wsum, self.psum, self.cmax, self.asum = (
+            self.keys[keep], self.wsum[keep], self.psum[keep], self.cmax[keep], self.asum[keep])
 
     def points(self) -> tuple[np.ndarray, np.ndarray]:
         return self.psum / self.wsum[:, None], self.cmax.copy()
@@ -427,12 +449,26 @@ class SharedScene:
         self.aligner = FrameAligner(cfg if estimated_poses else cfg.model_copy(update={"align": False}))
         self._last_align: dict[int, float] = {}
         self.relocalizer = Relocalizer(cfg) if self.aligner.cfg.align and cfg.relocalize else None
+        self._last_fix_t = 0.0
 
     # ------------------------------------------------------------------ anchors
 
-    def add_own_anchors(self, points: np.ndarray, conf: np.ndarray) -> None:
+    def add_own_anchors(self, points: np.ndarray, conf: np.ndarray, t: float | None = None) -> None:
+        """My anchors of one frame, placed at time t (None: a fix never moves them)."""
         self._own.add(points, conf)
-        self._all.add(points, conf)
+        self._all.add(points, conf, None if t is None else max(t - self._last_fix_t, 0.0))
+
+    def position_fixed(self, t: float, shift_xy) -> None:
+        """A position fix moved my pose by shift_xy at time t. With cfg.fix_moves_map, my own
+        anchors in the fused map since my last fix move with it (VoxelAnchors.move). The
+        registration reference (_own) stays as it was placed. Moving it too, with my frame
+        corrections of teammates, changes every later registration and so what teammates'
+        reports feed to planning; at 2x noise (seeds 0-4) that was no better than moving
+        nothing, where moving the fused map alone, which changes no decision, cut its error
+        by a fifth (docs/NOTES.md, session 10)."""
+        if self.cfg.fix_moves_map:
+            self._all.move(shift_xy, t - self._last_fix_t)
+        self._last_fix_t = t
 
     def add_anchors(self, points: np.ndarray, conf: np.ndarray, sender: int) -> None:
         """A teammate's anchors, already in this robot's frame."""
