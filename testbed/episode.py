@@ -427,9 +427,9 @@ class Episode:
         with self.prof.stage("edges"):
             probs = self._edge_probabilities(batch)
         for (i, frame, seen), prob in zip(batch, probs):
-            self._relocalize(i, t, self._feed_talker(i, seen, prob, t))
+            self._relocalize(i, t, self._feed_talker(i, seen, prob))
 
-    def _feed_talker(self, i: int, seen, prob: np.ndarray, t: float) -> np.ndarray:
+    def _feed_talker(self, i: int, seen, prob: np.ndarray) -> np.ndarray:
         """The semantics this frame adds to robot i's next messages; returns its anchors."""
         from testbed.perception.edges import bev_cells_to_world, edge_bev
 
@@ -445,7 +445,7 @@ class Episode:
         with self.prof.stage("anchors"):
             pts, conf = self.anchors.extract(static, self.camera.K, a.pose, rb.cam_x, rb.cam_z, stride=2)
             talker.on_anchors(pts, conf)
-            a.know.scene.add_own_anchors(pts, conf, t)
+            a.know.scene.add_own_anchors(pts, conf, a.cov)
         return pts
 
     def _relocalize(self, i: int, t: float, anchors: np.ndarray) -> None:
@@ -461,9 +461,9 @@ class Episode:
         with self.prof.stage("fusion"):
             fix = reloc.fix(t, anchors, a.pose[:2], a.cov)
             if fix is not None:
-                before = np.array(a.pose[:2])
+                before, cov_before = np.array(a.pose[:2]), a.cov
                 self.sensing[i].position_fix(fix, a)
-                a.know.scene.position_fixed(t, np.array(a.pose[:2]) - before)
+                a.know.scene.position_fixed(np.array(a.pose[:2]) - before, cov_before)
                 a.events.append(f"fix:{fix.shift[0]:+.2f}:{fix.shift[1]:+.2f}")
 
     def _act(self, t: float, step: int, delivered_step: list[int]) -> None:

@@ -297,33 +297,38 @@ def test_shift_only_alignment_leaves_the_heading(clouds):
 
 # ---------------------------------------------------------------------- a fix moves my map
 
-def drifting_wall(scene, t0, t1, shift, rng, sender=None, x=5.0):
-    """A wall at x seen once a second from t0 to t1 while my position error grows linearly
-    from nothing to -shift: what a fix of `shift` at t1 finds."""
-    truth = []
+def pose_cov(var):
+    return np.diag([var, var, 1e-4])
+
+
+def drifting_wall(scene, t0, t1, shift, rng, sender=None, x=5.0, var0=0.01):
+    """A wall at x seen once a second from t0 to t1 while my position variance grows from
+    var0 by 0.002 m^2 a second and my error with it, to -shift at t1 (the mean of a random
+    walk bridged to that end): what a fix of `shift` at t1 finds. Returns my covariance at t1."""
+    var_end = var0 + 0.002 * (t1 - t0)
     for t in np.arange(t0, t1 + 1e-9, 1.0):
         p = np.column_stack([np.full(20, x), rng.uniform(0, 8, 20), rng.uniform(0.2, 1.5, 20)])
-        truth.append(p.copy())
-        p[:, :2] -= np.asarray(shift) * (t - t0) / (t1 - t0)
+        var = var0 + 0.002 * (t - t0)
+        p[:, :2] -= np.asarray(shift) * var / var_end
         if sender is None:
-            scene.add_own_anchors(p, np.full(len(p), 0.8), t)
+            scene.add_own_anchors(p, np.full(len(p), 0.8), pose_cov(var))
         else:
             scene.add_anchors(p, np.full(len(p), 0.8), sender)
-    return np.concatenate(truth)
+    return pose_cov(var_end)
 
 
 def test_a_fix_moves_my_anchors_in_the_fused_map_by_their_share_of_its_shift():
     rng = np.random.default_rng(0)
     scene = SharedScene(SceneConfig(voxel_m=0.2), SIZE)
-    drifting_wall(scene, 0.0, 20.0, (0.6, 0.0), rng)
+    cov = drifting_wall(scene, 0.0, 20.0, (0.6, 0.0), rng)
     reference = scene.own_anchors()[0].copy()
     assert np.abs(reference[:, 0] - 5.0).max() > 0.3
-    scene.position_fixed(20.0, np.array([0.6, 0.0]))
+    scene.position_fixed(np.array([0.6, 0.0]), cov)
     assert np.abs(scene.anchors()[0][:, 0] - 5.0).max() < 1e-9     # back on the wall, every voxel
     assert np.array_equal(scene.own_anchors()[0], reference)        # the registration reference stays
     # the next fix moves only what came after this one: another wall, seen since
-    drifting_wall(scene, 20.0, 30.0, (0.4, 0.0), rng, x=9.0)
-    scene.position_fixed(30.0, np.array([0.4, 0.0]))
+    cov = drifting_wall(scene, 20.0, 30.0, (0.4, 0.0), rng, x=9.0)
+    scene.position_fixed(np.array([0.4, 0.0]), cov)
     x = scene.anchors()[0][:, 0]
     assert np.abs(x[x < 7] - 5.0).max() < 1e-9 and np.abs(x[x > 7] - 9.0).max() < 1e-9
 
@@ -331,12 +336,12 @@ def test_a_fix_moves_my_anchors_in_the_fused_map_by_their_share_of_its_shift():
 def test_a_fix_leaves_teammates_anchors_and_can_be_turned_off():
     rng = np.random.default_rng(1)
     scene = SharedScene(SceneConfig(voxel_m=0.2), SIZE)
-    drifting_wall(scene, 0.0, 10.0, (0.5, 0.0), rng, sender=1)
+    cov = drifting_wall(scene, 0.0, 10.0, (0.5, 0.0), rng, sender=1)
     held = scene.anchors()[0].copy()
-    scene.position_fixed(10.0, np.array([0.5, 0.0]))
+    scene.position_fixed(np.array([0.5, 0.0]), cov)
     assert np.array_equal(scene.anchors()[0], held)
     off = SharedScene(SceneConfig(voxel_m=0.2, fix_moves_map=False), SIZE)
-    drifting_wall(off, 0.0, 10.0, (0.5, 0.0), rng)
+    cov = drifting_wall(off, 0.0, 10.0, (0.5, 0.0), rng)
     mine = off.anchors()[0].copy()
-    off.position_fixed(10.0, np.array([0.5, 0.0]))
+    off.position_fixed(np.array([0.5, 0.0]), cov)
     assert np.array_equal(off.anchors()[0], mine)

@@ -55,10 +55,9 @@ class SceneConfig(Section):
         False, description="also take my own anchors as references (loop closure on what I mapped "
         "while I was surer of my position); off: teammates' anchors only, cooperative localization")
     fix_moves_map: bool = Field(
-        True, description="a position fix moves my own anchors in the fused map placed since my last "
-        "fix by their share of its shift (time since that fix over the span): my pose error grew "
-        "over the span from about nothing to what the fix removed (2x noise, seeds 0-9, the same "
-        "runs otherwise: see docs/NOTES.md)")
+        True, description="a position fix moves my own anchors in the fused map placed since my "
+        "previous fix by their share of its shift: my position variance when I placed them over "
+        "my variance just before the fix (the error of a random walk, given where it ended)")
     relocalize_period_s: float = Field(1.0, ge=0, description="try a position fix at most this often")
     relocalize_confirm_s: float = Field(
         3.0, gt=0, description="a registration becomes a fix when the next, at most this much later, agrees")

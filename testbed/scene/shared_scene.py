@@ -17,7 +17,8 @@ registration reference, and own + teammates'); beyond that the lowest max-confid
 are evicted (ties: lower accumulated weight first, then voxel key), the same for the same input.
 A position fix (scene/relocalize.py) moves my own observations in the fused map since my
 previous fix by their share of its shift (VoxelAnchors.move; cfg.fix_moves_map): each voxel
-also sums my observations' weight times their age since that fix, which is all the move needs.
+also sums my observations' weight times my position variance when I made them, which is all
+the move needs.
 A teammate's anchors are fused once, under the correction current when they arrive: they
 were expressed in the sender's frame *of that time*, so re-projecting them later with a
 newer correction would be wrong as both frames drift on.
@@ -102,6 +103,12 @@ def _wrap(a):
     return (np.asarray(a) + np.pi) % (2 * np.pi) - np.pi
 
 
+def position_variance(cov) -> float:
+    """The mean of a pose covariance's x and y variances [m^2]."""
+    cov = np.asarray(cov, float)
+    return 0.5 * float(cov[0, 0] + cov[1, 1])
+
+
 def voxel_keys(points: np.ndarray, voxel: float) -> np.ndarray:
     """One int64 per voxel index triple (21 bits per axis, two's complement wrapped)."""
     ijk = np.floor(points / voxel).astype(np.int64) & 0x1FFFFF
@@ -120,14 +127,14 @@ class VoxelAnchors:
         self.wsum = np.zeros(0)          # accumulated confidence weight
         self.psum = np.zeros((0, 3))     # weight * position
         self.cmax = np.zeros(0)          # max confidence seen
-        self.asum = np.zeros(0)          # weight * age of my own observations since my last fix
+        self.asum = np.zeros(0)          # weight * my position variance, own observations since my last fix
 
     def __len__(self) -> int:
         return len(self.keys)
 
-    def add(self, points: np.ndarray, conf: np.ndarray, age: float | None = None) -> None:
-        """age: for my own observations, the time since my last position fix (or since the
-        start) [s], so that the next fix can move them (move); None: not mine to move."""
+    def add(self, points: np.ndarray, conf: np.ndarray, var: float | None = None) -> None:
+        """var: for my own observations, my position variance when I placed them [m^2], so
+        that my next position fix can move them (move); None: not mine to move."""
         points = np.asarray(points, dtype=np.float64).reshape(-1, 3)
         conf = np.asarray(conf, dtype=np.float64).reshape(-1)
         ok = np.isfinite(points).all(axis=1) & np.isfinite(conf)
@@ -137,7 +144,7 @@ class VoxelAnchors:
         w = np.maximum(conf, MIN_WEIGHT)
         self._merge(np.concatenate([self.keys, voxel_keys(points, self.voxel)]),
                     np.concatenate([self.wsum, w]), np.concatenate([self.psum, points * w[:, None]]),
-                    np.concatenate([self.cmax, conf]), np.concatenate([self.asum, w * (age or 0.0)]))
+                    np.concatenate([self.cmax, conf]), np.concatenate([self.asum, w * (var or 0.0)]))
         self._evict()
 
     def _merge(self, keys, wsum, psum, cmax, asum) -> None:
@@ -152,14 +159,17 @@ class VoxelAnchors:
         self.asum = np.bincount(inv, asum, n)
         self._cap()
 
-    def move(self, shift_xy: np.ndarray, span_s: float) -> None:
-        """A position fix moved my pose by shift_xy, span_s after my last fix. My pose error
-        grew over that span from about nothing to the error the fix removed, so each own
-        observation since then moves by its share of the shift, age / span_s. The voxel sums
-        are linear in the positions, so this moves exactly those observations' part of each
-        voxel; voxels whose mean moves into another voxel merge with it."""
-        if len(self.keys) and span_s > 0:
-            self.psum[:, :2] += self.asum[:, None] * (np.asarray(shift_xy, float)[:2] / span_s)
+    def move(self, shift_xy: np.ndarray, var_before: float) -> None:
+        """A position fix moved my pose by shift_xy, when my position variance was
+        var_before. Since my previous fix my pose error has walked from what that fix left to
+        what this one removed, in steps that do not depend on each other; so the error I had
+        when my variance was v is, given the error at the end, v / var_before of it (the
+        mean of a random walk bridged to its end point), and each own observation since my
+        previous fix moves by that share of the shift. The voxel sums are linear in the
+        positions, so this moves exactly those observations' part of each voxel; voxels
+        whose mean moves into another voxel merge with it."""
+        if len(self.keys) and var_before > 0:
+            self.psum[:, :2] += self.asum[:, None] * (np.asarray(shift_xy, float)[:2] / var_before)
             self._merge(voxel_keys(self.psum / self.wsum[:, None], self.voxel), self.wsum, self.psum,
                         self.cmax, np.zeros(len(self.keys)))
         self.asum = np.zeros(len(self.keys))
@@ -449,26 +459,25 @@ class SharedScene:
         self.aligner = FrameAligner(cfg if estimated_poses else cfg.model_copy(update={"align": False}))
         self._last_align: dict[int, float] = {}
         self.relocalizer = Relocalizer(cfg) if self.aligner.cfg.align and cfg.relocalize else None
-        self._last_fix_t = 0.0
 
     # ------------------------------------------------------------------ anchors
 
-    def add_own_anchors(self, points: np.ndarray, conf: np.ndarray, t: float | None = None) -> None:
-        """My anchors of one frame, placed at time t (None: a fix never moves them)."""
+    def add_own_anchors(self, points: np.ndarray, conf: np.ndarray, my_cov=None) -> None:
+        """My anchors of one frame, placed with my pose covariance my_cov (None: a position
+        fix never moves them)."""
         self._own.add(points, conf)
-        self._all.add(points, conf, None if t is None else max(t - self._last_fix_t, 0.0))
+        self._all.add(points, conf, None if my_cov is None else position_variance(my_cov))
 
-    def position_fixed(self, t: float, shift_xy) -> None:
-        """A position fix moved my pose by shift_xy at time t. With cfg.fix_moves_map, my own
-        anchors in the fused map since my last fix move with it (VoxelAnchors.move). The
-        registration reference (_own) stays as it was placed. Moving it too, with my frame
-        corrections of teammates, changes every later registration and so what teammates'
-        reports feed to planning; at 2x noise (seeds 0-4) that was no better than moving
-        nothing, where moving the fused map alone, which changes no decision, cut its error
-        by a fifth (docs/NOTES.md, session 10)."""
+    def position_fixed(self, shift_xy, cov_before) -> None:
+        """A position fix moved my pose by shift_xy; cov_before: my pose covariance just
+        before it. With cfg.fix_moves_map, my own anchors in the fused map since my previous
+        fix move with it, each by its share (VoxelAnchors.move). The registration reference
+        (_own) stays as it was placed. Moving it too, with my frame corrections of teammates,
+        changes every later registration and so what teammates' reports feed to planning;
+        at 2x noise (seeds 0-4) that was no better than moving nothing, where moving the
+        fused map alone, which changes no decision, cut its error (docs/NOTES.md, session 10)."""
         if self.cfg.fix_moves_map:
-            self._all.move(shift_xy, t - self._last_fix_t)
-        self._last_fix_t = t
+            self._all.move(shift_xy, position_variance(cov_before))
 
     def add_anchors(self, points: np.ndarray, conf: np.ndarray, sender: int) -> None:
         """A teammate's anchors, already in this robot's frame."""
