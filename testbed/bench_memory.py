@@ -42,10 +42,11 @@ TOP_SITES = 12             # allocation sites listed with heap=True
 # position, variance). KISS-ICP 1.3's voxel hash map, measured in a fresh process: ~180 B a voxel (hash
 # slot, point vector) and ~48 B a point.
 # Python rows: a pointer per column plus the floats they hold; a key tuple in a set ~150 B.
+# A channel record (a dataclass with each receiver's outcome, six robots): 577 B by tracemalloc.
 # Snapshots are counted exactly.
 BYTES = {"scene_anchors": 56, "scene_own_anchors": 56, "scene_reference_anchors": 40,
          "icp_map_voxels": 180, "icp_map_points": 48,
-         "ate_track_samples": 64, "entity_log_metric_rows": 9, "trace_rows_in_memory": 320,
+         "channel_records": 577, "entity_log_metric_rows": 9, "trace_rows_in_memory": 320,
          "entity_log_rows_in_memory": 120, "detection_score_samples": 60, "snapshot_bytes": 1,
          "talker_sent_outside": 150}
 
@@ -229,7 +230,6 @@ def structure_sizes(ep) -> dict:
         maps = [_icp_map(s) for s in ep.sensing]
         out["icp_map_points"] = [n for n, _ in maps]
         out["icp_map_voxels"] = [v for _, v in maps]
-        out["ate_track_samples"] = [len(s.track) for s in ep.sensing]
     if ep.prof.enabled:
         out["profiler_samples_max"] = max((len(st.kept) for st in ep.prof.stages.values()), default=0)
     out["detection_score_samples"] = len(ep.det_score.errors) + len(ep.det_score.misses)
@@ -247,9 +247,9 @@ GROUPS = {   # structure -> group, for the verdict
     "queues": ("scheduler_queued", "scheduler_dropped", "channel_pending", "reassembly_pending",
                "talker_pending", "talker_in_flight", "channel_records"),
     # linear by design, a few bytes a row: what the run writes (rows held until the next row
-    # group) or scores over at the end (ATE track, trace-check columns, snapshots drawn after)
+    # group) or scores over at the end (trace-check columns, snapshots drawn after)
     "output": ("trace_rows", "trace_rows_in_memory", "entity_log_rows_in_memory", "entity_log_metric_rows",
-               "ate_track_samples", "detection_score_samples", "snapshots", "snapshot_bytes"),
+               "detection_score_samples", "snapshots", "snapshot_bytes"),
 }
 
 

@@ -1,4 +1,4 @@
-"""Histories that grow by one row per tick or step (ATE tracks, robot paths) kept compact:
+"""Histories that grow by one row per step (robot paths) kept compact:
 float64 rows in one buffer that doubles when full, 8 bytes a value instead of a Python object
 (a float, a tuple or a two-element array, 50-130 bytes) each."""
 from __future__ import annotations

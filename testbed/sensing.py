@@ -10,14 +10,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from testbed.history import Rows
+from testbed.estimation.ate import RunningAte
 from testbed.perception.detection import Detection, ideal_detections
 from testbed.perception.team_mask import team_mask
 from testbed.sensors.camera_model import T_robot_camera, depth_to_points_robot
 
-# the poses recorded every control tick, for the ATE: odom is the wheels alone, dead_reckoning
-# what the EKF predicts with (wheels and gyro)
-TRACKS = ("true", "ekf", "odom", "dead_reckoning", "icp")
+# the estimates scored every control tick, for the ATE: odom is the wheels alone,
+# dead_reckoning what the EKF predicts with (wheels and gyro)
+TRACKS = ("ekf", "odom", "dead_reckoning", "icp")
 ICP_STRIDE = 2   # every second pixel: ~2,500 points a 128x96 frame, plenty for registration
 
 
@@ -34,7 +34,6 @@ class Seen:
 class IdealSensing:
     def __init__(self, robot, episode):
         self.robot, self.ep = robot, episode
-        self.track = Rows(2 * len(TRACKS))   # the pose is the true one: nothing recorded
 
     def control_tick(self, dt: float):
         pose = self.robot.true_pose()
@@ -75,7 +74,7 @@ class RealisticSensing:
         self.rgb_noise = RgbNoise(cfg.sensors.rgb_noise, cfg.noise.scale, r_rgb)
         self.T_robot_cam = T_robot_camera(robot.cam_x, robot.cam_z)
         self.detector = detector
-        self.track = Rows(2 * len(TRACKS))   # per control tick: x, y of each of TRACKS
+        self.track = RunningAte(TRACKS)   # every control tick
 
     def control_tick(self, dt: float):
         st = self.motion.step(dt)
@@ -85,8 +84,8 @@ class RealisticSensing:
 
     def _record(self) -> None:
         loc = self.loc
-        self.track.append(*self.robot.true_pose()[:2], *loc.pose_ekf[:2], *loc.pose_odom[:2],
-                          *loc.pose_dead_reckoning[:2], *loc.pose_icp[:2])
+        self.track.add(self.robot.true_pose()[:2], loc.pose_ekf[:2], loc.pose_odom[:2],
+                       loc.pose_dead_reckoning[:2], loc.pose_icp[:2])
 
     def camera(self, frame, eye, agent) -> Seen:
         # a calibrated self-mask: the robot knows which pixels its own body covers
@@ -137,12 +136,7 @@ class RealisticSensing:
         return mask
 
     def ate(self) -> dict:
-        from testbed.estimation.ate import ate_rmse
-
-        xy = self.track.array()
-        if len(xy) == 0:
-            return {}
-        return {k: float(ate_rmse(xy[:, 0:2], xy[:, 2 * i:2 * i + 2])) for i, k in enumerate(TRACKS) if i}
+        return self.track.rmse()
 
 
 DETECTION_SLACK_M = 0.2   # a target at the depot clearance may be seen this much nearer

@@ -45,3 +45,18 @@ def test_ekf_not_worse_than_odometry_at_nominal_noise():
     m = s["per_seed"][0]
     assert m["accepted"] > 0.5 * m["frames"]
     assert m["ate_ekf_m"] <= 1.1 * m["ate_dead_reckoning_m"] < m["ate_odom_m"]
+
+
+def test_running_ate_is_the_rms_of_the_samples():
+    from testbed.estimation.ate import RunningAte, ate_rmse
+
+    rng = np.random.default_rng(0)
+    true = rng.normal(0, 5, (500, 2))
+    est = {k: true + rng.normal(0, s, (500, 2)) for k, s in (("a", 0.1), ("b", 0.5))}
+    run = RunningAte(("a", "b"))
+    assert run.rmse() == {}
+    for i in range(500):
+        run.add(true[i], est["a"][i], est["b"][i])
+    got = run.rmse()
+    for k in ("a", "b"):
+        assert math.isclose(got[k], ate_rmse(true, est[k]), rel_tol=1e-12)

@@ -17,6 +17,28 @@ def ate_rmse(true_xy, est_xy) -> float:
     return float(np.sqrt(np.mean(np.sum((t - e) ** 2, axis=1))))
 
 
+class RunningAte:
+    """The ATE of several estimates of one trajectory, summed sample by sample: constant memory
+    however long the run (holding the samples grew 80 B a control tick a robot)."""
+
+    def __init__(self, names):
+        self.names = tuple(names)
+        self._sq = np.zeros(len(self.names))
+        self.samples = 0
+
+    def add(self, true_xy, *est_xy) -> None:
+        """One sample: the true position and each estimate's, in the order of names."""
+        d = np.asarray(est_xy, float)[:, :2] - np.asarray(true_xy, float)[:2]
+        self._sq += np.einsum("ij,ij->i", d, d)
+        self.samples += 1
+
+    def rmse(self) -> dict:
+        """Each estimate's ATE [m]; empty before the first sample."""
+        if not self.samples:
+            return {}
+        return {k: float(np.sqrt(v / self.samples)) for k, v in zip(self.names, self._sq)}
+
+
 def path_length(xy) -> float:
     xy = np.asarray(xy, float)[:, :2]
     return float(np.sum(np.linalg.norm(np.diff(xy, axis=0), axis=1))) if len(xy) > 1 else 0.0
