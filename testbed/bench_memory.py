@@ -38,7 +38,7 @@ BASELINE_STEP = 100        # the issue's check: no growth after the first 100 st
 TOLERANCE_MIB = 16.0       # growth allowed beyond what the structures account for (allocator slack)
 TOP_SITES = 12             # allocation sites listed with heap=True
 # Estimated bytes per element of the structures that grow, for the accounting in the verdict.
-# Anchors: key int64, weight, 3 x position sum, max confidence, own age sum (references: key,
+# Anchors: key int64, weight, 3 x position sum, max confidence, own variance sum (references: key,
 # position, variance). KISS-ICP 1.3's voxel hash map, measured in a fresh process: ~180 B a voxel (hash
 # slot, point vector) and ~48 B a point.
 # Python rows: a pointer per column plus the floats they hold; a key tuple in a set ~150 B.

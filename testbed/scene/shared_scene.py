@@ -127,7 +127,7 @@ class VoxelAnchors:
         self.wsum = np.zeros(0)          # accumulated confidence weight
         self.psum = np.zeros((0, 3))     # weight * position
         self.cmax = np.zeros(0)          # max confidence seen
-        self.asum = np.zeros(0)          # weight * my position variance, own observations since my last fix
+        self.vsum = np.zeros(0)          # weight * my position variance, own observations since my last fix
 
     def __len__(self) -> int:
         return len(self.keys)
@@ -144,10 +144,10 @@ class VoxelAnchors:
         w = np.maximum(conf, MIN_WEIGHT)
         self._merge(np.concatenate([self.keys, voxel_keys(points, self.voxel)]),
                     np.concatenate([self.wsum, w]), np.concatenate([self.psum, points * w[:, None]]),
-                    np.concatenate([self.cmax, conf]), np.concatenate([self.asum, w * (var or 0.0)]))
+                    np.concatenate([self.cmax, conf]), np.concatenate([self.vsum, w * (var or 0.0)]))
         self._evict()
 
-    def _merge(self, keys, wsum, psum, cmax, asum) -> None:
+    def _merge(self, keys, wsum, psum, cmax, vsum) -> None:
         """Sum the entries of equal keys into one voxel each, and cap their weight."""
         uniq, inv = np.unique(keys, return_inverse=True)   # sorted keys: a canonical order
         n = len(uniq)
@@ -156,7 +156,7 @@ class VoxelAnchors:
         self.psum = np.stack([np.bincount(inv, psum[:, k], n) for k in range(3)], axis=1)
         self.cmax = np.full(n, -1.0)
         np.maximum.at(self.cmax, inv, cmax)
-        self.asum = np.bincount(inv, asum, n)
+        self.vsum = np.bincount(inv, vsum, n)
         self._cap()
 
     def move(self, shift_xy: np.ndarray, var_before: float) -> None:
@@ -169,16 +169,16 @@ class VoxelAnchors:
         positions, so this moves exactly those observations' part of each voxel; voxels
         whose mean moves into another voxel merge with it."""
         if len(self.keys) and var_before > 0:
-            self.psum[:, :2] += self.asum[:, None] * (np.asarray(shift_xy, float)[:2] / var_before)
+            self.psum[:, :2] += self.vsum[:, None] * (np.asarray(shift_xy, float)[:2] / var_before)
             self._merge(voxel_keys(self.psum / self.wsum[:, None], self.voxel), self.wsum, self.psum,
                         self.cmax, np.zeros(len(self.keys)))
-        self.asum = np.zeros(len(self.keys))
+        self.vsum = np.zeros(len(self.keys))
 
     def _cap(self) -> None:
         scale = np.minimum(1.0, WEIGHT_CAP / self.wsum)
         self.wsum *= scale
         self.psum *= scale[:, None]
-        self.asum *= scale
+        self.vsum *= scale
 
     def _evict(self) -> None:
         if len(self.keys) <= self.max_voxels:
@@ -186,8 +186,8 @@ class VoxelAnchors:
         # keep the most confident; ties by weight then key, so eviction is deterministic
         order = np.lexsort((self.keys, -self.wsum, -self.cmax))
         keep = np.sort(order[: self.max_voxels])
-        self.keys, self.wsum, self.psum, self.cmax, self.asum = (
-            self.keys[keep], self.wsum[keep], self.psum[keep], self.cmax[keep], self.asum[keep])
+        self.keys, self.wsum, self.psum, self.cmax, self.vsum = (
+            self.keys[keep], self.wsum[keep], self.psum[keep], self.cmax[keep], self.vsum[keep])
 
     def points(self) -> tuple[np.ndarray, np.ndarray]:
         return self.psum / self.wsum[:, None], self.cmax.copy()
