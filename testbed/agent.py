@@ -104,6 +104,7 @@ class Agent:
         self.touched: set[int] = set()    # entities this robot observed since its last message
         self.status_news: list[int] = []  # entities whose status this robot changed
         self.cov = np.zeros((3, 3))
+        self.fix_shift = np.zeros(2)   # the sum of my position fixes so far (scene/relocalize.py)
         self.last_t = 0.0
         self.max_omega = turn_limit(cfg)
         self.final_approach = False   # this tick: driving up to the target to pick it up

@@ -463,7 +463,9 @@ class Episode:
             if fix is not None:
                 before, cov_before = np.array(a.pose[:2]), a.cov
                 self.sensing[i].position_fix(fix, a)
-                a.know.scene.position_fixed(np.array(a.pose[:2]) - before, cov_before)
+                moved = np.array(a.pose[:2]) - before
+                a.fix_shift = a.fix_shift + moved
+                a.know.scene.position_fixed(moved, cov_before)
                 a.events.append(f"fix:{fix.shift[0]:+.2f}:{fix.shift[1]:+.2f}")
 
     def _act(self, t: float, step: int, delivered_step: list[int]) -> None:

@@ -320,8 +320,17 @@ def test_reported_sizes():
     """The sizes quoted in the docs, pinned so changes are deliberate."""
     rng = np.random.default_rng(0)
     h = Header(1, 7, 12.5, 3.2, 4.1, 0.3, np.eye(3))
-    assert len(encode(Claim(h, 5, 1, 12.5, 4.2))) == 73
-    assert len(encode(Heartbeat(h, True, 5))) == 61
-    assert len(encode(sample_update(rng), compress=False)) == 7 + 49 + 1 + (25 + 8192) + (28 + 7200) + (2 + 4 + 20 * 20)  # 15,908
+    assert len(encode(Claim(h, 5, 1, 12.5, 4.2))) == 77
+    assert len(encode(Heartbeat(h, True, 5))) == 65
+    assert len(encode(sample_update(rng), compress=False)) == 7 + 53 + 1 + (25 + 8192) + (28 + 7200) + (2 + 4 + 20 * 20)  # 15,912
     raw = RawPayload(h, np.zeros((72, 96, 3), np.uint8), np.zeros((72, 96), np.uint16), 80, 80, 48, 36)
-    assert len(encode(raw)) == 96 * 72 * 5 + 77
+    assert len(encode(raw)) == 96 * 72 * 5 + 81
+
+
+def test_the_fix_shift_travels_in_millimetres_modulo_65_m():
+    for fx, fy, want in ((0.1234, -2.5, (0.123, -2.5)), (40.0, -33.0, (40.0 - 65.536, -33.0 + 65.536))):
+        h = Header(1, 7, 12.5, 3.2, 4.1, 0.3, np.eye(3), fix_x=fx, fix_y=fy)
+        got = decode(encode(Heartbeat(h, True, 5))).header
+        assert (got.fix_x, got.fix_y) == pytest.approx(want, abs=1e-9)
+        assert encode(Heartbeat(got, True, 5)) == encode(Heartbeat(Header(1, 7, 12.5, 3.2, 4.1, 0.3, np.eye(3),
+                                                                           fix_x=got.fix_x, fix_y=got.fix_y), True, 5))

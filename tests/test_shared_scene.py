@@ -301,7 +301,7 @@ def pose_cov(var):
     return np.diag([var, var, 1e-4])
 
 
-def drifting_wall(scene, t0, t1, shift, rng, sender=None, x=5.0, var0=0.01):
+def drifting_wall(scene, t0, t1, shift, rng, sender=None, x=5.0, var0=0.01, sender_moves=False):
     """A wall at x seen once a second from t0 to t1 while my position variance grows from
     var0 by 0.002 m^2 a second and my error with it, to -shift at t1 (the mean of a random
     walk bridged to that end): what a fix of `shift` at t1 finds. Returns my covariance at t1."""
@@ -313,7 +313,7 @@ def drifting_wall(scene, t0, t1, shift, rng, sender=None, x=5.0, var0=0.01):
         if sender is None:
             scene.add_own_anchors(p, np.full(len(p), 0.8), pose_cov(var))
         else:
-            scene.add_anchors(p, np.full(len(p), 0.8), sender)
+            scene.add_anchors(p, np.full(len(p), 0.8), sender, pose_cov(var) if sender_moves else None)
     return pose_cov(var_end)
 
 
@@ -345,3 +345,21 @@ def test_a_fix_leaves_teammates_anchors_and_can_be_turned_off():
     mine = off.anchors()[0].copy()
     off.position_fixed(np.array([0.5, 0.0]), cov)
     assert np.array_equal(off.anchors()[0], mine)
+
+
+
+def test_a_teammates_fix_in_its_header_moves_its_anchors_in_my_fused_map():
+    rng = np.random.default_rng(2)
+    scene = SharedScene(SceneConfig(voxel_m=0.2), SIZE)
+    scene.teammate_header(1, 0.0, (30.0, 0.0), pose_cov(0.01))          # fixes before: only changes count
+    cov = drifting_wall(scene, 0.0, 20.0, (0.6, 0.0), rng, sender=1, sender_moves=True)
+    scene.teammate_header(1, 19.5, (30.0, 0.0), cov)                     # no fix yet
+    moved = scene.anchors()[0].copy()
+    assert np.abs(moved[:, 0] - 5.0).max() > 0.3
+    scene.teammate_header(1, 18.0, (30.6, 0.0), pose_cov(0.005))        # late and old: ignored
+    assert np.array_equal(scene.anchors()[0], moved)
+    # fixed by 0.6 m; the sum wraps past 32.768 m on the wire and still reads as +0.6
+    scene.teammate_header(1, 21.0, (30.6 - 65.536, 0.0), pose_cov(0.005))
+    assert np.abs(scene.anchors()[0][:, 0] - 5.0).max() < 1e-9
+    scene.teammate_header(1, 22.0, (30.6 - 65.536, 0.0), pose_cov(0.005))
+    assert np.abs(scene.anchors()[0][:, 0] - 5.0).max() < 1e-9         # no change, no move

@@ -13,6 +13,8 @@ from testbed.sensors.camera_model import Intrinsics
 
 
 class Agent(SimpleNamespace):
+    fix_shift = (0.0, 0.0)
+
     def pose_cov(self):
         return np.eye(3) * 0.01
 

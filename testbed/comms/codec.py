@@ -10,7 +10,8 @@ verified once reassembled. Decoding anything malformed raises CodecError and not
 
 Quantisation (decoded values are exactly these; re-encoding a decoded message gives the same
 bytes, and every rounding below is to the nearest step, so the error is at most half a step):
-- header: stamp float64; pose x, y, theta and the covariance's upper triangle float32.
+- header: stamp float64; pose x, y, theta and the covariance's upper triangle float32; the
+  sender's position-fix shift int16 at 1 mm, wrapped (decoded into [-32.768, 32.767] m).
 - edge mask: 1 bit per cell (np.packbits, row-major, zero padding); cell size, origin and yaw
   float32.
 - anchors: per-message grid step (float32, default 0.01 m) and origin (int32 grid index per
@@ -63,7 +64,7 @@ MAX_PACKET_BYTES = 64 << 20      # nothing this testbed sends comes close
 
 _PRELUDE = struct.Struct(">BBB")                 # version, type, tag length
 _CRC = struct.Struct(">I")
-_HEADER = struct.Struct(">BId3f6f")              # robot, seq, stamp, pose, cov upper triangle
+_HEADER = struct.Struct(">BId3f6f2h")            # robot, seq, stamp, pose, cov upper triangle, fix shift
 _SECTION = struct.Struct(">BI")                  # encoding (0 plain, 1 zlib), stored length
 _EDGES = struct.Struct(">HH4f")                  # H, W, cell, origin x, origin y, yaw
 _ANCHORS = struct.Struct(">If3B3i")              # N, step, xy/z/conf bits, origin index
@@ -103,6 +104,11 @@ def _float(v, name: str) -> float:
     if not math.isfinite(f):
         raise CodecError(f"{name} must be finite, got {f}", "encode")
     return f
+
+
+def _mm16(v, name: str) -> int:
+    """Metres as int16 millimetres, wrapped modulo 2^16 (for values only differenced)."""
+    return (round(_float(v, name) * 1000) + 32768) % 65536 - 32768
 
 
 def _f32(v, name: str) -> float:
@@ -212,16 +218,16 @@ def _enc_header(h: Header) -> bytes:
     tri = [_f32(v, "cov") for v in cov[_TRIU]]
     return _HEADER.pack(_int(h.robot_id, 0, 255, "robot_id"), _int(h.seq, 0, 2**32 - 1, "seq"),
                         _float(h.stamp, "stamp"), _f32(h.x, "x"), _f32(h.y, "y"),
-                        _f32(h.theta, "theta"), *tri)
+                        _f32(h.theta, "theta"), *tri, _mm16(h.fix_x, "fix_x"), _mm16(h.fix_y, "fix_y"))
 
 
 def _dec_header(r: _Reader, version: int) -> Header:
-    robot, seq, stamp, x, y, theta, *tri = r.unpack(_HEADER)
+    robot, seq, stamp, x, y, theta, *tri, fix_x, fix_y = r.unpack(_HEADER)
     _finite((stamp, x, y, theta, *tri), "header")
     cov = np.zeros((3, 3))
     cov[_TRIU] = tri
     cov[_TRIU[1], _TRIU[0]] = tri
-    return Header(robot, seq, stamp, x, y, theta, cov, version)
+    return Header(robot, seq, stamp, x, y, theta, cov, fix_x / 1000, fix_y / 1000, version)
 
 
 # edges -------------------------------------------------------------------

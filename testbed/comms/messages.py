@@ -15,7 +15,8 @@ import numpy as np
 
 from testbed.types import Entity, Status
 
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2   # 2: the header carries the sender's position-fix shift
+FIX_SHIFT_WRAP_M = 65.536   # the header's fix shift travels modulo this (int16 millimetres)
 
 
 class _ArrayEq:
@@ -46,8 +47,14 @@ def _zero_cov() -> np.ndarray:
 class Header(_ArrayEq):
     """Who sent it, when, and where the sender believes it is (x, y, theta) with covariance.
 
+    fix_x, fix_y: the sum of the position fixes the sender's pose has taken so far [m]
+    (scene/relocalize.py), so that a receiver can move what the sender placed before a fix
+    (SharedScene.teammate_header). A receiver uses only its change between two headers, so it
+    travels modulo 65.536 m.
+
     On the wire: robot id u8, sequence u32, stamp float64, pose float32 x3, covariance as its
-    float32 upper triangle (6 values; the decoded matrix is symmetric)."""
+    float32 upper triangle (6 values; the decoded matrix is symmetric), fix shift int16 x2 in
+    millimetres, wrapped."""
     robot_id: int
     seq: int
     stamp: float
@@ -55,6 +62,8 @@ class Header(_ArrayEq):
     y: float = 0.0
     theta: float = 0.0
     cov: np.ndarray = field(default_factory=_zero_cov)
+    fix_x: float = 0.0
+    fix_y: float = 0.0
     version: int = FORMAT_VERSION
 
 

@@ -35,7 +35,8 @@ GOAL_NEWS_M = 2.0  # a goal that moved this far is news
 
 def header(agent, radio: Radio, t: float) -> Header:
     x, y, th = agent.pose
-    return Header(agent.id, radio.next_seq(agent.id), t, x, y, th, agent.pose_cov())
+    fx, fy = agent.fix_shift
+    return Header(agent.id, radio.next_seq(agent.id), t, x, y, th, agent.pose_cov(), fx, fy)
 
 
 class HeartbeatClock:

@@ -50,11 +50,13 @@ class Fusion:
     def apply(self, sender: int, msg, t: float) -> None:
         a = self.agent
         h = msg.header
+        if a.know.scene is not None:   # its fixes since its last message move what it placed before
+            a.know.scene.teammate_header(sender, h.stamp, (h.fix_x, h.fix_y), h.cov)
         if isinstance(msg, SemanticUpdate) and msg.anchors is not None and a.know.scene is not None \
                 and len(msg.anchors.points):
             # register first, so everything else in this message uses the new correction
             a.know.scene.receive_anchors(sender, msg.anchors.points, msg.anchors.conf, t,
-                                         frame_offset_cov(h.cov, a.cov))
+                                         frame_offset_cov(h.cov, a.cov), h.cov)
             if a.know.scene.relocalizer is not None:
                 a.know.scene.relocalizer.add_reference(msg.anchors.points, h.cov)
         hx, hy = self._xy(sender, (h.x, h.y))[0]

@@ -63,6 +63,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
+from testbed.comms.messages import FIX_SHIFT_WRAP_M
 from testbed.scene.settings import SceneConfig
 
 WEIGHT_CAP = 20.0        # max accumulated confidence weight of one anchor voxel
@@ -127,14 +128,16 @@ class VoxelAnchors:
         self.wsum = np.zeros(0)          # accumulated confidence weight
         self.psum = np.zeros((0, 3))     # weight * position
         self.cmax = np.zeros(0)          # max confidence seen
-        self.vsum = np.zeros(0)          # weight * my position variance, own observations since my last fix
+        self.vsum = np.zeros((0, 0))     # per source: weight * its position variance, since its last fix
+        self.column: dict[int, int] = {} # source (a robot id) -> its column of vsum
 
     def __len__(self) -> int:
         return len(self.keys)
 
-    def add(self, points: np.ndarray, conf: np.ndarray, var: float | None = None) -> None:
-        """var: for my own observations, my position variance when I placed them [m^2], so
-        that my next position fix can move them (move); None: not mine to move."""
+    def add(self, points: np.ndarray, conf: np.ndarray, var: float | None = None, source: int = -1) -> None:
+        """var: the position variance [m^2] of the robot `source` that placed these points,
+        when it placed them, so that its next position fix can move them (move); None: a fix
+        never moves them."""
         points = np.asarray(points, dtype=np.float64).reshape(-1, 3)
         conf = np.asarray(conf, dtype=np.float64).reshape(-1)
         ok = np.isfinite(points).all(axis=1) & np.isfinite(conf)
@@ -142,9 +145,13 @@ class VoxelAnchors:
         if len(points) == 0:
             return
         w = np.maximum(conf, MIN_WEIGHT)
+        k = None if var is None else self._column_of(source)
+        v = np.zeros((len(w), self.vsum.shape[1]))
+        if k is not None:
+            v[:, k] = w * var
         self._merge(np.concatenate([self.keys, voxel_keys(points, self.voxel)]),
                     np.concatenate([self.wsum, w]), np.concatenate([self.psum, points * w[:, None]]),
-                    np.concatenate([self.cmax, conf]), np.concatenate([self.vsum, w * (var or 0.0)]))
+                    np.concatenate([self.cmax, conf]), np.concatenate([self.vsum, v]))
         self._evict()
 
     def _merge(self, keys, wsum, psum, cmax, vsum) -> None:
@@ -156,29 +163,41 @@ class VoxelAnchors:
         self.psum = np.stack([np.bincount(inv, psum[:, k], n) for k in range(3)], axis=1)
         self.cmax = np.full(n, -1.0)
         np.maximum.at(self.cmax, inv, cmax)
-        self.vsum = np.bincount(inv, vsum, n)
+        self.vsum = np.zeros((n, vsum.shape[1]))
+        for k in range(vsum.shape[1]):
+            self.vsum[:, k] = np.bincount(inv, vsum[:, k], n)
         self._cap()
 
-    def move(self, shift_xy: np.ndarray, var_before: float) -> None:
-        """A position fix moved my pose by shift_xy, when my position variance was
-        var_before. Since my previous fix my pose error has walked from what that fix left to
-        what this one removed, in steps that do not depend on each other; so the error I had
-        when my variance was v is, given the error at the end, v / var_before of it (the
-        mean of a random walk bridged to its end point), and each own observation since my
-        previous fix moves by that share of the shift. The voxel sums are linear in the
-        positions, so this moves exactly those observations' part of each voxel; voxels
-        whose mean moves into another voxel merge with it."""
+    def _column_of(self, source: int) -> int:
+        if source not in self.column:
+            self.column[source] = len(self.column)
+            self.vsum = np.column_stack([self.vsum, np.zeros(len(self.vsum))])
+        return self.column[source]
+
+    def move(self, shift_xy: np.ndarray, var_before: float, source: int = -1) -> None:
+        """A position fix moved the pose of robot `source` by shift_xy (in this map's frame),
+        when its position variance was var_before. Since its previous fix its pose error has
+        walked from what that fix left to what this one removed, in steps that do not depend
+        on each other; so the error it had when its variance was v is, given the error at the
+        end, v / var_before of it (the mean of a random walk bridged to its end point), and
+        each of its observations since its previous fix moves by that share of the shift.
+        The voxel sums are linear in the positions, so this moves exactly those observations'
+        part of each voxel; voxels whose mean moves into another voxel merge with it."""
+        k = self.column.get(source)
+        if k is None:
+            return
         if len(self.keys) and var_before > 0:
-            self.psum[:, :2] += self.vsum[:, None] * (np.asarray(shift_xy, float)[:2] / var_before)
+            self.psum[:, :2] += self.vsum[:, k:k + 1] * (np.asarray(shift_xy, float)[:2] / var_before)
+            self.vsum[:, k] = 0.0
             self._merge(voxel_keys(self.psum / self.wsum[:, None], self.voxel), self.wsum, self.psum,
-                        self.cmax, np.zeros(len(self.keys)))
-        self.vsum = np.zeros(len(self.keys))
+                        self.cmax, self.vsum)
+        self.vsum[:, k] = 0.0
 
     def _cap(self) -> None:
         scale = np.minimum(1.0, WEIGHT_CAP / self.wsum)
         self.wsum *= scale
         self.psum *= scale[:, None]
-        self.vsum *= scale
+        self.vsum *= scale[:, None]
 
     def _evict(self) -> None:
         if len(self.keys) <= self.max_voxels:
@@ -459,6 +478,8 @@ class SharedScene:
         self.aligner = FrameAligner(cfg if estimated_poses else cfg.model_copy(update={"align": False}))
         self._last_align: dict[int, float] = {}
         self.relocalizer = Relocalizer(cfg) if self.aligner.cfg.align and cfg.relocalize else None
+        self._mates: dict[int, tuple[float, np.ndarray, float]] = {}   # sender -> its newest header's
+        #                                                 stamp, fix shift and position variance
 
     # ------------------------------------------------------------------ anchors
 
@@ -479,12 +500,28 @@ class SharedScene:
         if self.cfg.fix_moves_map:
             self._all.move(shift_xy, position_variance(cov_before))
 
-    def add_anchors(self, points: np.ndarray, conf: np.ndarray, sender: int) -> None:
-        """A teammate's anchors, already in this robot's frame."""
-        self._all.add(points, conf)
+    def add_anchors(self, points: np.ndarray, conf: np.ndarray, sender: int, sender_cov=None) -> None:
+        """A teammate's anchors, already in this robot's frame; sender_cov: its pose covariance
+        when it sent them (None: its fixes never move them)."""
+        self._all.add(points, conf, None if sender_cov is None else position_variance(sender_cov), sender)
+
+    def teammate_header(self, sender: int, stamp: float, fix_shift, sender_cov) -> None:
+        """What a teammate's header says: where its sum of position fixes changed since its
+        previous header, it was fixed in between, and with cfg.fix_moves_map its anchors in
+        my fused map since its fix before move with it, each by its share (VoxelAnchors.move;
+        its variance before the fix: the previous header's), the change turned into my frame."""
+        last = self._mates.get(sender)
+        if last is not None and stamp < last[0]:
+            return   # an older message, late
+        fix = np.asarray(fix_shift, float)
+        if last is not None and self.cfg.fix_moves_map:
+            d = (fix - last[1] + FIX_SHIFT_WRAP_M / 2) % FIX_SHIFT_WRAP_M - FIX_SHIFT_WRAP_M / 2
+            if np.abs(d).max() > 5e-4:   # a millimetre step on the wire
+                self._all.move(self.aligner.transform(sender)[:2, :2] @ d, last[2], sender)
+        self._mates[sender] = (stamp, fix, position_variance(sender_cov))
 
     def receive_anchors(self, sender: int, points: np.ndarray, conf: np.ndarray, t: float = 0.0,
-                        prior_cov=None) -> bool:
+                        prior_cov=None, sender_cov=None) -> bool:
         """A teammate's anchors in *its* frame: update the correction from them (at most every
         cfg.align_period_s per sender: frames drift slowly, registration is not free), then
         fuse them under it. prior_cov: both robots' pose covariances summed (3x3).
@@ -493,7 +530,7 @@ class SharedScene:
         if t - self._last_align.get(sender, -np.inf) >= self.cfg.align_period_s:
             self._last_align[sender] = t
             accepted = self.aligner.update(sender, points, self._own.points()[0], prior_cov)
-        self.add_anchors(self.aligner.apply_xyz(sender, points), conf, sender)
+        self.add_anchors(self.aligner.apply_xyz(sender, points), conf, sender, sender_cov)
         return accepted
 
     def anchors(self) -> tuple[np.ndarray, np.ndarray]:
