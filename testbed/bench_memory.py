@@ -38,13 +38,13 @@ BASELINE_STEP = 100        # the issue's check: no growth after the first 100 st
 TOLERANCE_MIB = 16.0       # growth allowed beyond what the structures account for (allocator slack)
 TOP_SITES = 12             # allocation sites listed with heap=True
 # Estimated bytes per element of the structures that grow, for the accounting in the verdict.
-# Anchors: key int64, weight, 3 x position sum, max confidence, own variance sum (references: key,
-# position, variance). KISS-ICP 1.3's voxel hash map, measured in a fresh process: ~180 B a voxel (hash
+# Anchor maps are counted exactly, by their arrays' bytes (scene_anchor_bytes: the fused map
+# also keeps a variance sum per source robot); references: key, position, variance. KISS-ICP 1.3's voxel hash map, measured in a fresh process: ~180 B a voxel (hash
 # slot, point vector) and ~48 B a point.
 # Python rows: a pointer per column plus the floats they hold; a key tuple in a set ~150 B.
 # A channel record (a dataclass with each receiver's outcome, six robots): 577 B by tracemalloc.
 # Snapshots are counted exactly.
-BYTES = {"scene_anchors": 56, "scene_own_anchors": 56, "scene_reference_anchors": 40,
+BYTES = {"scene_anchor_bytes": 1, "scene_reference_anchors": 40,
          "icp_map_voxels": 180, "icp_map_points": 48,
          "channel_records": 577, "entity_log_metric_rows": 9, "trace_rows_in_memory": 320,
          "entity_log_rows_in_memory": 120, "detection_score_samples": 60, "snapshot_bytes": 1,
@@ -172,10 +172,15 @@ def _scene_sizes(ep) -> dict:
         return {}
     n = lambda i, f: f(scenes[i]) if scenes[i] is not None else 0   # noqa: E731
     return {"scene_anchors": _per_robot(ep, lambda i: n(i, lambda s: len(s._all))),
+            "scene_anchor_bytes": _per_robot(ep, lambda i: n(i, lambda s: _voxel_bytes(s._all) + _voxel_bytes(s._own))),
             "scene_own_anchors": _per_robot(ep, lambda i: n(i, lambda s: len(s._own))),
             "scene_reference_anchors": _per_robot(
                 ep, lambda i: n(i, lambda s: len(s.relocalizer.refs) if s.relocalizer else 0)),
             "scene_edge_cells": _per_robot(ep, lambda i: n(i, lambda s: int(s._edges.mask.sum())))}
+
+
+def _voxel_bytes(m) -> int:
+    return sum(a.nbytes for a in (m.keys, m.wsum, m.psum, m.cmax, m.vsum))
 
 
 def _talker_sizes(ep) -> dict:
@@ -241,7 +246,7 @@ def structure_sizes(ep) -> dict:
 GROUPS = {   # structure -> group, for the verdict
     # bounded: anchors by their voxel caps, ICP maps by KISS-ICP's range around the robot,
     # edge layers and talkers' sent cells are fixed grids over the world, objects by the world
-    "scene": ("scene_anchors", "scene_own_anchors", "scene_reference_anchors", "scene_edge_cells",
+    "scene": ("scene_anchors", "scene_own_anchors", "scene_anchor_bytes", "scene_reference_anchors", "scene_edge_cells",
               "talker_sent_cells", "talker_sent_voxels",
               "talker_sent_outside", "icp_map_points", "icp_map_voxels", "objects"),
     "queues": ("scheduler_queued", "scheduler_dropped", "channel_pending", "reassembly_pending",
