@@ -186,12 +186,12 @@ class VoxelAnchors:
         k = self.column.get(source)
         if k is None:
             return
+        weights = self.vsum[:, k:k + 1].copy()
+        self.vsum[:, k] = 0.0   # the next fix moves only what comes after this one
         if len(self.keys) and var_before > 0:
-            self.psum[:, :2] += self.vsum[:, k:k + 1] * (np.asarray(shift_xy, float)[:2] / var_before)
-            self.vsum[:, k] = 0.0
+            self.psum[:, :2] += weights * (np.asarray(shift_xy, float)[:2] / var_before)
             self._merge(voxel_keys(self.psum / self.wsum[:, None], self.voxel), self.wsum, self.psum,
                         self.cmax, self.vsum)
-        self.vsum[:, k] = 0.0
 
     def _cap(self) -> None:
         scale = np.minimum(1.0, WEIGHT_CAP / self.wsum)
