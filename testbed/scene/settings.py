@@ -55,9 +55,10 @@ class SceneConfig(Section):
         False, description="also take my own anchors as references (loop closure on what I mapped "
         "while I was surer of my position); off: teammates' anchors only, cooperative localization")
     fix_moves_map: bool = Field(
-        True, description="a position fix moves my own anchors in the fused map placed since my "
-        "previous fix by their share of its shift: my position variance when I placed them over "
-        "my variance just before the fix (the error of a random walk, given where it ended)")
+        True, description="with relocalize: a robot's position fix moves the anchors it placed since "
+        "its previous fix, in its own fused map and in its teammates' (its headers carry its sum of "
+        "fixes), each by its share of the shift: its position variance when it placed them over "
+        "its variance just before the fix (the error of a random walk, given where it ended)")
     relocalize_period_s: float = Field(1.0, ge=0, description="try a position fix at most this often")
     relocalize_confirm_s: float = Field(
         3.0, gt=0, description="a registration becomes a fix when the next, at most this much later, agrees")

@@ -478,6 +478,9 @@ class SharedScene:
         self.aligner = FrameAligner(cfg if estimated_poses else cfg.model_copy(update={"align": False}))
         self._last_align: dict[int, float] = {}
         self.relocalizer = Relocalizer(cfg) if self.aligner.cfg.align and cfg.relocalize else None
+        # fixes move the fused map (cfg.fix_moves_map) only where there are fixes: otherwise no
+        # placement variance is summed and no header's fix shift is kept
+        self._fixes_move_map = self.relocalizer is not None and cfg.fix_moves_map
         self._mates: dict[int, tuple[float, np.ndarray, float]] = {}   # sender -> its newest header's
         #                                                 stamp, fix shift and position variance
 
@@ -487,7 +490,11 @@ class SharedScene:
         """My anchors of one frame, placed with my pose covariance my_cov (None: a position
         fix never moves them)."""
         self._own.add(points, conf)
-        self._all.add(points, conf, None if my_cov is None else position_variance(my_cov))
+        self._all.add(points, conf, self._placement_variance(my_cov))
+
+    def _placement_variance(self, cov) -> float | None:
+        """What the fused map keeps of a placing robot's covariance for its next fix."""
+        return position_variance(cov) if self._fixes_move_map and cov is not None else None
 
     def position_fixed(self, shift_xy, cov_before) -> None:
         """A position fix moved my pose by shift_xy; cov_before: my pose covariance just
@@ -497,24 +504,26 @@ class SharedScene:
         changes every later registration and so what teammates' reports feed to planning;
         at 2x noise (seeds 0-4) that was no better than moving nothing, where moving the
         fused map alone, which changes no decision, cut its error (docs/NOTES.md, session 10)."""
-        if self.cfg.fix_moves_map:
+        if self._fixes_move_map:
             self._all.move(shift_xy, position_variance(cov_before))
 
     def add_anchors(self, points: np.ndarray, conf: np.ndarray, sender: int, sender_cov=None) -> None:
         """A teammate's anchors, already in this robot's frame; sender_cov: its pose covariance
         when it sent them (None: its fixes never move them)."""
-        self._all.add(points, conf, None if sender_cov is None else position_variance(sender_cov), sender)
+        self._all.add(points, conf, self._placement_variance(sender_cov), sender)
 
     def teammate_header(self, sender: int, stamp: float, fix_shift, sender_cov) -> None:
         """What a teammate's header says: where its sum of position fixes changed since its
-        previous header, it was fixed in between, and with cfg.fix_moves_map its anchors in
+        previous header, it was fixed in between, and with fixes moving the map its anchors in
         my fused map since its fix before move with it, each by its share (VoxelAnchors.move;
         its variance before the fix: the previous header's), the change turned into my frame."""
+        if not self._fixes_move_map:
+            return
         last = self._mates.get(sender)
         if last is not None and stamp < last[0]:
             return   # an older message, late
         fix = np.asarray(fix_shift, float)
-        if last is not None and self.cfg.fix_moves_map:
+        if last is not None:
             d = (fix - last[1] + FIX_SHIFT_WRAP_M / 2) % FIX_SHIFT_WRAP_M - FIX_SHIFT_WRAP_M / 2
             if np.abs(d).max() > 5e-4:   # a millimetre step on the wire
                 self._all.move(self.aligner.transform(sender)[:2, :2] @ d, last[2], sender)
