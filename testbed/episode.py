@@ -190,7 +190,7 @@ class Episode:
             trace_file, entities_file = Path(stream_dir) / "trace.parquet", Path(stream_dir) / "entities.parquet"
         self.trace = Trace(trace_file, per_step={"duplicate_pursuits": duplicate_pursuits})
         self.prof = Profiler(cfg.run.profile)
-        self.edge_net = None
+        self.edge_net = self._make_edge_net()
         self.det_score = DetectionScore(self.world.target_ids, self.world.target_labels,   # scoring only
                                         min_range_m=cfg.sensors.camera.min_range_m + cfg.world.targets.size / 2)
         self.entity_log = EntityLog(self.world.target_labels, cfg.scene.object_gate_m,   # scoring only
@@ -229,6 +229,16 @@ class Episode:
         labels = sorted(set(self.world.target_labels))
         return ColourDetector(labels, {lb: label_colour(lb) for lb in labels},
                               max_range=self.cfg.perception.detect_range_m)
+
+    def _make_edge_net(self):
+        """PiDiNet for the semantic talkers (realistic perception), built with the episode:
+        loading torch and the weights costs seconds, once, and is not a camera frame's cost."""
+        p = self.cfg.perception
+        if self.cfg.run.mode != "semantic" or p.mode == "ideal" or p.edge_model == "canny":
+            return None
+        from testbed.perception.pidinet import EdgeDetector
+
+        return EdgeDetector(p.edge_model, threads=self.cfg.run.threads, precision=p.edge_precision)
 
     def _make_sensing(self) -> list:
         from testbed.sensing import IdealSensing, RealisticSensing
@@ -412,11 +422,6 @@ class Episode:
             return [gt_edges(f.seg, f.depth, self.camera.K).astype(np.float32) for _, f, _ in batch]
         if p.edge_model == "canny":
             return [canny_edges(s.rgb) for _, _, s in batch]
-        if self.edge_net is None:
-            from testbed.perception.pidinet import EdgeDetector
-
-            self.edge_net = EdgeDetector(p.edge_model, threads=self.cfg.run.threads,
-                                         precision=p.edge_precision)
         return list(self.edge_net.predict(np.stack([s.rgb for _, _, s in batch])))
 
     def _feed_talkers(self, batch, t: float) -> None:
