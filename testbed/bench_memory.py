@@ -180,7 +180,7 @@ def _scene_sizes(ep) -> dict:
 
 
 def _voxel_bytes(m) -> int:
-    return sum(a.nbytes for a in (m.keys, m.wsum, m.psum, m.cmax, m.vsum, m.dsum))
+    return sum(a.nbytes for a in (m.keys, m.wsum, m.psum, m.cmax, m.vsum))
 
 
 def _talker_sizes(ep) -> dict:

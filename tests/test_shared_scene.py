@@ -348,30 +348,6 @@ def test_a_fix_leaves_teammates_anchors_and_can_be_turned_off():
 
 
 
-def test_teammates_anchors_on_my_map_of_a_place_move_with_my_fixes_of_it():
-    # A teammate's report aligned onto my drifted wall sits where my reference has the wall:
-    # before my fix it moves with my fix as my anchors there do; after it, it lands where
-    # my fix has moved them. The reference itself stays.
-    rng = np.random.default_rng(3)
-    scene = SharedScene(SceneConfig(voxel_m=0.2), SIZE)
-    cov = drifting_wall(scene, 0.0, 20.0, (0.6, 0.0), rng)
-    reference = scene.own_anchors()[0].copy()
-    scene.add_anchors(reference, np.full(len(reference), 0.8), sender=1)
-    scene.position_fixed(np.array([0.6, 0.0]), cov)
-    assert np.abs(scene.anchors()[0][:, 0] - 5.0).max() < 1e-9
-    scene.add_anchors(reference, np.full(len(reference), 0.8), sender=2)
-    assert np.abs(scene.anchors()[0][:, 0] - 5.0).max() < 1e-9
-    assert np.array_equal(scene.own_anchors()[0], reference)
-    # off my map, or with fixes not moving it, a report stays where its correction put it
-    scene.add_anchors(np.array([[12.0, 3.0, 0.5]]), np.array([0.8]), sender=2)
-    assert np.isclose(scene.anchors()[0][:, 0], 12.0).sum() == 1
-    off = SharedScene(SceneConfig(voxel_m=0.2, fix_moves_map=False), SIZE)
-    drifting_wall(off, 0.0, 20.0, (0.6, 0.0), rng)
-    off.position_fixed(np.array([0.6, 0.0]), cov)
-    off.add_anchors(reference, np.full(len(reference), 0.8), sender=1)
-    assert np.abs(off.anchors()[0][:, 0] - 5.0).max() > 0.3
-
-
 def test_a_teammates_fix_in_its_header_moves_its_anchors_in_my_fused_map():
     rng = np.random.default_rng(2)
     scene = SharedScene(SceneConfig(voxel_m=0.2), SIZE)

@@ -18,11 +18,7 @@ are evicted (ties: lower accumulated weight first, then voxel key), the same for
 A position fix (scene/relocalize.py) moves my own observations in the fused map since my
 previous fix by their share of its shift (VoxelAnchors.move; cfg.fix_moves_map): each voxel
 also sums my observations' weight times my position variance when I made them, which is all
-the move needs. The registration reference keeps its places (teammates' frames are fitted
-to them) and only sums what my fixes would have moved each voxel by: a teammate's anchor that
-its correction puts in a voxel of my reference holds that place with my error there, so it
-joins the fused map moved as my map of the place has been, and moves with my next fix by the
-share my observations there will (VoxelAnchors.moved_by).
+the move needs.
 A teammate's anchors are fused once, under the correction current when they arrive: they
 were expressed in the sender's frame *of that time*, so re-projecting them later with a
 newer correction would be wrong as both frames drift on.
@@ -134,15 +130,14 @@ class VoxelAnchors:
         self.cmax = np.zeros(0)          # max confidence seen
         self.vsum = np.zeros((0, 0))     # per source: weight * its position variance, since its last fix
         self.column: dict[int, int] = {} # source (a robot id) -> its column of vsum
-        self.dsum = np.zeros((0, 2))     # weight * the shift fixes gave voxels kept in place (move)
 
     def __len__(self) -> int:
         return len(self.keys)
 
-    def add(self, points: np.ndarray, conf: np.ndarray, variances: dict | None = None) -> None:
-        """variances: per robot (-1: me), the position variance [m^2] it held these points'
-        places with when they were placed (a number, or one per point), so that its next
-        position fix can move them (move); a robot not named never moves them."""
+    def add(self, points: np.ndarray, conf: np.ndarray, var: float | None = None, source: int = -1) -> None:
+        """var: the position variance [m^2] of the robot `source` that placed these points,
+        when it placed them, so that its next position fix can move them (move); None: a fix
+        never moves them."""
         points = np.asarray(points, dtype=np.float64).reshape(-1, 3)
         conf = np.asarray(conf, dtype=np.float64).reshape(-1)
         ok = np.isfinite(points).all(axis=1) & np.isfinite(conf)
@@ -150,17 +145,16 @@ class VoxelAnchors:
         if len(points) == 0:
             return
         w = np.maximum(conf, MIN_WEIGHT)
-        columns = {self._column_of(src): var for src, var in (variances or {}).items()}
+        k = None if var is None else self._column_of(source)
         v = np.zeros((len(w), self.vsum.shape[1]))
-        for k, var in columns.items():
-            v[:, k] = w * (var[ok] if np.ndim(var) else var)
+        if k is not None:
+            v[:, k] = w * var
         self._merge(np.concatenate([self.keys, voxel_keys(points, self.voxel)]),
                     np.concatenate([self.wsum, w]), np.concatenate([self.psum, points * w[:, None]]),
-                    np.concatenate([self.cmax, conf]), np.concatenate([self.vsum, v]),
-                    np.concatenate([self.dsum, np.zeros((len(w), 2))]))
+                    np.concatenate([self.cmax, conf]), np.concatenate([self.vsum, v]))
         self._evict()
 
-    def _merge(self, keys, wsum, psum, cmax, vsum, dsum) -> None:
+    def _merge(self, keys, wsum, psum, cmax, vsum) -> None:
         """Sum the entries of equal keys into one voxel each, and cap their weight."""
         uniq, inv = np.unique(keys, return_inverse=True)   # sorted keys: a canonical order
         n = len(uniq)
@@ -172,7 +166,6 @@ class VoxelAnchors:
         self.vsum = np.zeros((n, vsum.shape[1]))
         for k in range(vsum.shape[1]):
             self.vsum[:, k] = np.bincount(inv, vsum[:, k], n)
-        self.dsum = np.stack([np.bincount(inv, dsum[:, k], n) for k in range(2)], axis=1)
         self._cap()
 
     def _column_of(self, source: int) -> int:
@@ -181,7 +174,7 @@ class VoxelAnchors:
             self.vsum = np.column_stack([self.vsum, np.zeros(len(self.vsum))])
         return self.column[source]
 
-    def move(self, shift_xy: np.ndarray, var_before: float, source: int = -1, in_place: bool = False) -> None:
+    def move(self, shift_xy: np.ndarray, var_before: float, source: int = -1) -> None:
         """A position fix moved the pose of robot `source` by shift_xy (in this map's frame),
         when its position variance was var_before. Since its previous fix its pose error has
         walked from what that fix left to what this one removed, in steps that do not depend
@@ -189,47 +182,22 @@ class VoxelAnchors:
         end, v / var_before of it (the mean of a random walk bridged to its end point), and
         each of its observations since its previous fix moves by that share of the shift.
         The voxel sums are linear in the positions, so this moves exactly those observations'
-        part of each voxel; voxels whose mean moves into another voxel merge with it.
-        in_place: the voxels stay where they are and only sum the move (moved_by), for a map
-        whose places others have been registered against."""
+        part of each voxel; voxels whose mean moves into another voxel merge with it."""
         k = self.column.get(source)
         if k is None:
             return
         weights = self.vsum[:, k:k + 1].copy()
         self.vsum[:, k] = 0.0   # the next fix moves only what comes after this one
         if len(self.keys) and var_before > 0:
-            step = weights * (np.asarray(shift_xy, float)[:2] / var_before)
-            if in_place:
-                self.dsum += step
-                return
-            self.psum[:, :2] += step
+            self.psum[:, :2] += weights * (np.asarray(shift_xy, float)[:2] / var_before)
             self._merge(voxel_keys(self.psum / self.wsum[:, None], self.voxel), self.wsum, self.psum,
-                        self.cmax, self.vsum, self.dsum)
-
-    def moved_by(self, points: np.ndarray, source: int = -1) -> tuple[np.ndarray, np.ndarray]:
-        """For each point, what the voxel holding it has been moved by in place so far (Nx2,
-        move with in_place), and the position variance that source's observations there since
-        its last fix were made with (N, weighted mean); zeros where no voxel holds it."""
-        points = np.asarray(points, dtype=np.float64).reshape(-1, 3)
-        shift, var = np.zeros((len(points), 2)), np.zeros(len(points))
-        if len(self.keys) == 0 or len(points) == 0:
-            return shift, var
-        keys = voxel_keys(points, self.voxel)
-        at = np.minimum(np.searchsorted(self.keys, keys), len(self.keys) - 1)
-        hit = self.keys[at] == keys
-        i = at[hit]
-        shift[hit] = self.dsum[i] / self.wsum[i, None]
-        k = self.column.get(source)
-        if k is not None:
-            var[hit] = self.vsum[i, k] / self.wsum[i]
-        return shift, var
+                        self.cmax, self.vsum)
 
     def _cap(self) -> None:
         scale = np.minimum(1.0, WEIGHT_CAP / self.wsum)
         self.wsum *= scale
         self.psum *= scale[:, None]
         self.vsum *= scale[:, None]
-        self.dsum *= scale[:, None]
 
     def _evict(self) -> None:
         if len(self.keys) <= self.max_voxels:
@@ -237,8 +205,8 @@ class VoxelAnchors:
         # keep the most confident; ties by weight then key, so eviction is deterministic
         order = np.lexsort((self.keys, -self.wsum, -self.cmax))
         keep = np.sort(order[: self.max_voxels])
-        self.keys, self.wsum, self.psum, self.cmax, self.vsum, self.dsum = (
-            self.keys[keep], self.wsum[keep], self.psum[keep], self.cmax[keep], self.vsum[keep], self.dsum[keep])
+        self.keys, self.wsum, self.psum, self.cmax, self.vsum = (
+            self.keys[keep], self.wsum[keep], self.psum[keep], self.cmax[keep], self.vsum[keep])
 
     def points(self) -> tuple[np.ndarray, np.ndarray]:
         return self.psum / self.wsum[:, None], self.cmax.copy()
@@ -521,13 +489,12 @@ class SharedScene:
     def add_own_anchors(self, points: np.ndarray, conf: np.ndarray, my_cov=None) -> None:
         """My anchors of one frame, placed with my pose covariance my_cov (None: a position
         fix never moves them)."""
-        mine = self._variances(-1, my_cov)
-        self._own.add(points, conf, mine)
-        self._all.add(points, conf, mine)
+        self._own.add(points, conf)
+        self._all.add(points, conf, self._placement_variance(my_cov))
 
-    def _variances(self, source: int, cov) -> dict | None:
-        """What the maps keep of a placing robot's covariance for its next fix."""
-        return {source: position_variance(cov)} if self._fixes_move_map and cov is not None else None
+    def _placement_variance(self, cov) -> float | None:
+        """What the fused map keeps of a placing robot's covariance for its next fix."""
+        return position_variance(cov) if self._fixes_move_map and cov is not None else None
 
     def position_fixed(self, shift_xy, cov_before) -> None:
         """A position fix moved my pose by shift_xy; cov_before: my pose covariance just
@@ -539,21 +506,11 @@ class SharedScene:
         fused map alone, which changes no decision, cut its error (docs/NOTES.md, session 10)."""
         if self._fixes_move_map:
             self._all.move(shift_xy, position_variance(cov_before))
-            self._own.move(shift_xy, position_variance(cov_before), in_place=True)
 
     def add_anchors(self, points: np.ndarray, conf: np.ndarray, sender: int, sender_cov=None) -> None:
         """A teammate's anchors, already in this robot's frame; sender_cov: its pose covariance
-        when it sent them (None: its fixes never move them). With fixes moving the map, one
-        that lands in a voxel of my registration reference (which its correction was fitted
-        to) holds that place with my error there: it takes the share of my fixes my map of
-        the place has taken so far, and of my next one the share my map of it will."""
-        variances = self._variances(sender, sender_cov)
-        if self._fixes_move_map:
-            points = np.array(points, dtype=np.float64).reshape(-1, 3)
-            shift, mine = self._own.moved_by(points)
-            points[:, :2] += shift
-            variances = {**(variances or {}), -1: mine}
-        self._all.add(points, conf, variances)
+        when it sent them (None: its fixes never move them)."""
+        self._all.add(points, conf, self._placement_variance(sender_cov), sender)
 
     def teammate_header(self, sender: int, stamp: float, fix_shift, sender_cov) -> None:
         """What a teammate's header says: where its sum of position fixes changed since its
