@@ -16,7 +16,6 @@ from testbed.coordination.grid import OccupancyGrid
 from testbed.perception.detection import Detection
 from testbed.perception.mapping import ColumnRays
 from testbed.scene.objects import ObjectTable
-from testbed.scene.shared_scene import position_variance
 from testbed.sensors.proximity import ANGLES as RING_ANGLES
 from testbed.types import Status
 
@@ -143,24 +142,15 @@ class Agent:
         limit = self.cfg.scene.sighting_max_heading_spread_m
         sd_yaw = math.sqrt(max(float(self.cov[2, 2]), 0.0))
         x, y, _ = self.pose
-        var = self._sighting_variance()
         for det in detections:
             if math.hypot(det.xyz[0] - x, det.xyz[1] - y) * sd_yaw > limit:
                 continue   # placed by a heading the filter doubts: a correction may soon move it
-            e, new = self.know.objects.observe(det.label, det.xyz, det.sigma, t, var)
+            e, new = self.know.objects.observe(det.label, det.xyz, det.sigma, t)
             self.touched.add(e.id)
             if new:
                 self.events.append(f"discover:{e.id}")
         if LOOK_M * sd_yaw <= limit:
             self._check_absent(detections, depth_with_mates)
-
-    def _sighting_variance(self) -> float | None:
-        """My position variance, kept with my sightings so that my next position fix moves
-        them (scene.fix_moves_objects), where there are fixes; None elsewhere."""
-        scene = self.know.scene
-        if scene is None or scene.relocalizer is None or not self.cfg.scene.fix_moves_objects:
-            return None
-        return position_variance(self.cov)
 
     def _check_absent(self, detections: list[Detection], depth: np.ndarray) -> None:
         """Boxes I know of that this frame should show and does not: near, in view and not

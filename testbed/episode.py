@@ -23,7 +23,6 @@ from testbed.sensors.proximity import ProximityRing
 from testbed.robot.diffdrive import DiffDriveRobot
 from testbed.scene.entity_log import EntityLog
 from testbed.scene.objects import ObjectTable
-from testbed.scene.shared_scene import position_variance
 from testbed.scene.snapshots import SnapshotTaker
 from testbed.sensors.camera import RgbdCamera
 from testbed.sim import layout as layout_mod
@@ -467,21 +466,12 @@ class Episode:
         with self.prof.stage("fusion"):
             fix = reloc.fix(t, anchors, a.pose[:2], a.cov)
             if fix is not None:
-                self._take_fix(i, fix)
-
-    def _take_fix(self, i: int, fix) -> None:
-        """Robot i's filter takes the fix; what it placed since its previous fix follows it:
-        its anchors in its fused map (and, through its headers' sum of fixes, in its teammates'),
-        and its open entities (scene.fix_moves_map, scene.fix_moves_objects)."""
-        a = self.agents[i]
-        before, cov_before = np.array(a.pose[:2]), a.cov
-        self.sensing[i].position_fix(fix, a)
-        moved = np.array(a.pose[:2]) - before
-        a.fix_shift = a.fix_shift + moved
-        a.know.scene.position_fixed(moved, cov_before)
-        if self.cfg.scene.fix_moves_objects:
-            a.touched.update(a.know.objects.position_fixed(moved, position_variance(cov_before)))
-        a.events.append(f"fix:{fix.shift[0]:+.2f}:{fix.shift[1]:+.2f}")
+                before, cov_before = np.array(a.pose[:2]), a.cov
+                self.sensing[i].position_fix(fix, a)
+                moved = np.array(a.pose[:2]) - before
+                a.fix_shift = a.fix_shift + moved
+                a.know.scene.position_fixed(moved, cov_before)
+                a.events.append(f"fix:{fix.shift[0]:+.2f}:{fix.shift[1]:+.2f}")
 
     def _act(self, t: float, step: int, delivered_step: list[int]) -> None:
         for i, a in enumerate(self.agents):

@@ -1,5 +1,3 @@
-import pytest
-
 from testbed.scene.objects import ObjectTable
 from testbed.types import Entity, Status
 
@@ -174,36 +172,3 @@ def test_an_agent_regates_its_objects_from_its_own_and_its_teammates_spread_when
     a.pose, a.cov = (1.0, 1.0, 0.0), np.diag([0.25, 0.01, 0.001])
     a.decide(0.0)
     assert len(objs.entities) == 1 and objs.spread_now(0, 1) > 0.7
-
-
-def test_a_position_fix_moves_my_recent_sightings_by_their_share():
-    # My error walked from 0 (variance 0.01) to the fix (variance 0.09): a box seen twice at
-    # variance 0.03 holds a third of the error the fix removes, one seen at 0.09 all of it.
-    t = ObjectTable(owner=0, gate_m=1.0)
-    early, _ = t.observe("red", (1.0, 1.0, 0.1), 0.1, 0.0, var=0.03)
-    t.observe("red", (1.0, 1.2, 0.1), 0.1, 1.0, var=0.03)
-    late, _ = t.observe("blue", (5.0, 5.0, 0.1), 0.1, 2.0, var=0.09)
-    x0, y0 = early.x, early.y
-    t.position_fixed((0.3, -0.6), 0.09)
-    assert (early.x, early.y) == pytest.approx((x0 + 0.1, y0 - 0.2))
-    assert (late.x, late.y) == pytest.approx((5.3, 4.4))
-    t.position_fixed((1.0, 1.0), 0.09)   # a second fix moves only what came after the first
-    assert (late.x, late.y) == pytest.approx((5.3, 4.4))
-
-
-def test_a_position_fix_leaves_reports_loads_and_untracked_sightings():
-    t = ObjectTable(owner=0, gate_m=1.0)
-    report = t.merge(Entity(2 << 16, "red", 1.0, 1.0, 0.1, 0.0, 0.1))
-    load, _ = t.observe("blue", (5.0, 5.0, 0.1), 0.1, 0.0, var=0.09)
-    t.set_status(load, Status.CARRIED, 0, 1.0)
-    plain, _ = t.observe("green", (9.0, 9.0, 0.1), 0.1, 0.0)     # var None: never moved
-    t.position_fixed((0.3, 0.3), 0.09)
-    assert (report.x, report.y, load.x, load.y, plain.x, plain.y) == (1.0, 1.0, 5.0, 5.0, 9.0, 9.0)
-
-
-def test_a_report_fused_into_my_sighting_dilutes_its_share():
-    t = ObjectTable(owner=0, gate_m=1.0)
-    mine, _ = t.observe("red", (1.0, 1.0, 0.1), 0.1, 0.0, var=0.09)
-    t.merge(Entity(2 << 16, "red", 1.0, 1.0, 0.1, 0.0, 0.1))      # half the weight: a teammate's
-    t.position_fixed((0.4, 0.0), 0.09)
-    assert t.get(mine.id).x == pytest.approx(1.2)

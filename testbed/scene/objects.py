@@ -47,9 +47,6 @@ class ObjectTable:
         self.gone: set[int] = set()      # entities this robot saw to be absent
         self.alias: dict[int, int] = {}  # merged duplicate id -> the id kept
         self.frame_cov: dict[int, np.ndarray] = {}   # robot -> its frame's latest 2x2 position covariance
-        # entity -> the part of its position my own sightings since my last position fix make
-        # up, each weighted by my position variance when I made it (position_fixed)
-        self._fix_var: dict[int, float] = {}
 
     def get(self, eid: int) -> Entity | None:
         while eid in self.alias:
@@ -101,9 +98,8 @@ class ObjectTable:
             if e is not None and eid not in self.gone:
                 self._coalesce(e)
 
-    def observe(self, label: str, xyz, sigma: float, t: float, var: float | None = None) -> tuple[Entity, bool]:
-        """Fuse one own detection; returns (entity, is_new). var: my position variance [m^2]
-        when I made it, so that my next position fix moves it (position_fixed); None: never."""
+    def observe(self, label: str, xyz, sigma: float, t: float) -> tuple[Entity, bool]:
+        """Fuse one own detection; returns (entity, is_new)."""
         e = self._nearest(label, xyz)
         if e is None:
             eid = (self.owner << 16) | self._next
@@ -112,48 +108,14 @@ class ObjectTable:
                        max(sigma, MIN_SIGMA), Status.UNASSIGNED, -1, t)
             self.entities[eid] = e
             self.gone.discard(eid)
-            if var is not None:
-                self._fix_var[eid] = var
             return e, True
-        k = self._fuse_position(e, xyz, sigma)
-        if var is not None or e.id in self._fix_var:
-            self._fix_var[e.id] = (1 - k) * self._fix_var.get(e.id, 0.0) + k * (var or 0.0)
+        self._fuse_position(e, xyz, sigma)
         e.stamp = max(e.stamp, t)
         self.gone.discard(e.id)
         return self._coalesce(e), False
 
-    def position_fixed(self, shift_xy, var_before: float) -> list[int]:
-        """A position fix moved my pose by shift_xy when my position variance was var_before.
-        Each of my sightings since my previous fix was placed with an error that is, given the
-        one the fix removed, its variance then over var_before of it (the bridge argument of
-        shared_scene.VoxelAnchors.move); the position of every open entity is linear in its
-        sightings, so it moves by their share. Loads keep their pickup place. Returns the ids
-        of the entities moved (news for teammates)."""
-        moved = []
-        for eid, b in self._fix_var.items():
-            e = self.entities.get(eid)
-            if e is None or e.status >= Status.CARRIED or var_before <= 0:
-                continue
-            share = min(max(b / var_before, 0.0), 1.0)
-            e.x += share * float(shift_xy[0])
-            e.y += share * float(shift_xy[1])
-            moved.append(e)
-        self._fix_var.clear()
-        # two copies of one box may now lie within the gate
-        return [self._coalesce(e).id for e in moved if e.id in self.entities]
-
-    def _share_of(self, eid: int, k: float, other: int | None = None) -> None:
-        """Entity eid took k of its position from entity `other` (None: from a teammate's
-        report, which no fix of mine moves): so does its part made up by my recent sightings."""
-        b = (1 - k) * self._fix_var.get(eid, 0.0) + (k * self._fix_var.get(other, 0.0) if other is not None else 0.0)
-        if b > 0:
-            self._fix_var[eid] = b
-        else:
-            self._fix_var.pop(eid, None)
-
     @staticmethod
-    def _fuse_position(e: Entity, xyz, sigma: float) -> float:
-        """Fuse a position into e by inverse variance; returns the weight k the new one took."""
+    def _fuse_position(e: Entity, xyz, sigma: float) -> None:
         w_old, w_new = 1.0 / e.sigma ** 2, 1.0 / max(sigma, MIN_SIGMA) ** 2
         k = w_new / (w_old + w_new)
         e.x += k * (xyz[0] - e.x)
@@ -161,7 +123,6 @@ class ObjectTable:
         e.z += k * (xyz[2] - e.z)
         # keep some uncertainty: targets do not move, but the frame drifts
         e.sigma = max(float(np.sqrt(1.0 / (w_old + w_new))), MIN_SIGMA)
-        return k
 
     def merge(self, other: Entity) -> Entity:
         """Fuse an entity received from a teammate. The same target known under two ids
@@ -175,17 +136,13 @@ class ObjectTable:
                 return mine
             mine = twin
             if other.id < twin.id:
-                b = self._fix_var.pop(twin.id, None)
                 self._retire(twin.id, other.id)
                 mine.id = other.id
                 self.entities[other.id] = mine
-                if b is not None:
-                    self._fix_var[other.id] = b
             else:
                 self.alias[other.id] = twin.id
         if other.status >= Status.CARRIED or mine.status < Status.CARRIED:
-            k = self._fuse_position(mine, (other.x, other.y, other.z), other.sigma)
-            self._share_of(mine.id, k)
+            self._fuse_position(mine, (other.x, other.y, other.z), other.sigma)
         self.set_status(mine, other.status, other.claimer, other.stamp)
         return self._coalesce(mine)
 
@@ -203,7 +160,7 @@ class ObjectTable:
         if twin is None or twin.status >= Status.CARRIED:
             return e
         keep, drop = (e, twin) if e.id < twin.id else (twin, e)
-        self._share_of(keep.id, self._fuse_position(keep, (drop.x, drop.y, drop.z), drop.sigma), drop.id)
+        self._fuse_position(keep, (drop.x, drop.y, drop.z), drop.sigma)
         self.set_status(keep, drop.status, drop.claimer, drop.stamp)
         both_gone = keep.id in self.gone and drop.id in self.gone
         self._retire(drop.id, keep.id)
@@ -253,7 +210,6 @@ class ObjectTable:
             return e
         keep, drop = (e, twin) if e.id < twin.id else (twin, e)
         keep.x, keep.y, keep.z, keep.sigma = twin.x, twin.y, twin.z, twin.sigma
-        self._share_of(keep.id, 1.0, twin.id)
         keep.status, keep.claimer = max(e.status, twin.status), twin.claimer
         keep.stamp = max(e.stamp, twin.stamp)
         self._retire(drop.id, keep.id)
@@ -263,7 +219,6 @@ class ObjectTable:
         """The entity under id `old` is one with the entity kept under `kept`: it leaves the
         table, and `old` names `kept` from now on (what was known absent stays so)."""
         del self.entities[old]
-        self._fix_var.pop(old, None)
         self.alias[old] = kept
         if old in self.gone:
             self.gone.discard(old)

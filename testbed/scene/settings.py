@@ -59,10 +59,6 @@ class SceneConfig(Section):
         "its previous fix, in its own fused map and in its teammates' (its headers carry its sum of "
         "fixes), each by its share of the shift: its position variance when it placed them over "
         "its variance just before the fix (the error of a random walk, given where it ended)")
-    fix_moves_objects: bool = Field(
-        True, description="with relocalize: a robot's position fix moves the open entities its own "
-        "sightings since its previous fix placed, each by their share of the shift (as fix_moves_map "
-        "does for anchors); entities are goals, so this changes what robots do")
     relocalize_period_s: float = Field(1.0, ge=0, description="try a position fix at most this often")
     relocalize_confirm_s: float = Field(
         3.0, gt=0, description="a registration becomes a fix when the next, at most this much later, agrees")
