@@ -65,7 +65,8 @@ class RealisticSensing:
         start = np.array(robot.true_pose())   # the start pose is known; from here on, estimated
         r_odom, r_depth, r_rgb = rng.spawn(3)
         self.motion = Proprioception(cfg, robot, r_odom, start)
-        self.loc = Localizer(cfg.estimation, pose0=tuple(start), threads=cfg.run.threads)
+        self.loc = Localizer(cfg.estimation.for_noise(cfg.noise.scale), pose0=tuple(start),
+                             threads=cfg.run.threads)
         cam = cfg.sensors.camera
         K = episode.camera.K
         self.K = K

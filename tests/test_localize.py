@@ -60,3 +60,22 @@ def test_running_ate_is_the_rms_of_the_samples():
     got = run.rmse()
     for k in ("a", "b"):
         assert math.isclose(got[k], ate_rmse(true, est[k]), rel_tol=1e-12)
+
+
+def test_the_icp_increment_std_follows_the_noise_above_nominal():
+    from testbed.estimation.settings import EstimationConfig
+
+    est = EstimationConfig(icp_rel_sigma_xy=0.02)
+    assert est.for_noise(2.0).icp_rel_sigma_xy == 0.04
+    assert est.for_noise(1.0) is est and est.for_noise(0.0) is est   # sampling error stays
+    off = EstimationConfig(icp_rel_sigma_xy=0.02, icp_sigma_follows_noise=False)
+    assert off.for_noise(3.0).icp_rel_sigma_xy == 0.02
+
+
+def test_each_robot_s_filter_runs_with_the_settings_for_its_noise():
+    from testbed import config
+    from testbed.episode import Episode
+
+    cfg = config.load("small", overrides=["noise.scale=2.0", "perception.mode=realistic"], mode="oracle", robots=1)
+    ep = Episode(cfg)
+    assert ep.sensing[0].loc.cfg.icp_rel_sigma_xy == 2 * cfg.estimation.icp_rel_sigma_xy

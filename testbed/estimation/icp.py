@@ -17,15 +17,15 @@ KISS-ICP is LiDAR odometry; on a depth camera it needs help:
 - the same horizontal normals give each frame's Manhattan direction, from which the Localizer
   takes an absolute heading measurement modulo 90 degrees (estimation/manhattan.py).
 
-Why the Localizer uses the *absolute* ICP pose (the default): KISS-ICP registers each frame
-against a local map, so its errors are tied to that map and do not add up frame by frame. Its
-increments, on a 128x96 depth camera, are individually no better than the odometry's (about
-2 cm and 7 mrad per frame on the warehouse route); fused as independent relative measurements
-(`icp_update: relative`, stochastic cloning) they give a random walk that lost to the ICP track
-itself (warehouse, 5 seeds: EKF 0.9 m against ICP 0.6 m ATE). Fused as absolute poses the
-filter follows the map-anchored track (EKF 0.57 m). The weakness of absolute updates, that
-once ICP has slipped the gate would reject it for good, is handled by moving the ICP frame onto
-the filter after icp_reanchor_after gated frames in a row.
+The filter's ICP measurement is the increment between frames (`icp_update: relative`, the
+default, by stochastic cloning): with the heading held by the Manhattan measurement, the
+increments are both more accurate and honest than the absolute ICP pose. That pose is measured
+against KISS-ICP's local map, which drifts with the robot, so fusing it as independent made
+the filter's covariance shrink to ICP's 5 cm while it was metres off. `icp_update: absolute`
+(the default before the Manhattan heading) stays for comparison; it moves the ICP frame onto
+the filter after icp_reanchor_after gated frames in a row (once ICP has slipped, the gate would
+otherwise reject it for good). Above nominal noise an increment's
+std grows with noise.scale (EstimationConfig.for_noise).
 """
 from __future__ import annotations
 

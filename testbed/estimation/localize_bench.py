@@ -153,7 +153,7 @@ def run_seed(cfg, route_m: float, threads: int = 1) -> dict:
         camera = RgbdCamera(cam_cfg, world.client)
         pose0 = np.array(robot.true_pose())
         motion = Proprioception(cfg, robot, seeds.robots[0], pose0)
-        loc = Localizer(cfg.estimation, pose0=tuple(pose0), threads=threads)
+        loc = Localizer(cfg.estimation.for_noise(cfg.noise.scale), pose0=tuple(pose0), threads=threads)
         noise = DepthNoise(cfg.sensors.depth_noise, camera.K, cfg.noise.scale, seeds.sensors,
                            min_range_m=cam_cfg.min_range_m, max_range_m=cam_cfg.max_range_m)
         T_rc = T_robot_camera(robot.cam_x, robot.cam_z)

@@ -28,6 +28,11 @@ class EstimationConfig(Section):
         "relative", description="EKF update with the ICP increment between frames (relative, "
         "stochastic cloning) or with the absolute ICP pose")
     icp_rel_sigma_xy: float = Field(0.02, gt=0, description="std of one ICP increment [m]")
+    icp_sigma_follows_noise: bool = Field(
+        True, description="above nominal noise (noise.scale > 1) icp_rel_sigma_xy grows with the "
+        "scale, as the depth noise behind an increment's error does; below it, it stays (the rest "
+        "of that error is the clouds' sampling). At 2x noise on the localize route: EKF ATE 0.27 m "
+        "(mean of 5 seeds) with 0.04, against 0.34 with 0.02")
     icp_rel_sigma_theta: float = Field(0.007, gt=0, description="std of one ICP increment [rad]")
     icp_odom_gate_k: float = Field(
         4.0, gt=0, description="reject ICP increments more than this many sigmas "
@@ -81,3 +86,9 @@ class EstimationConfig(Section):
         "correlated over ticks)")
     normal_neighbours: int = Field(8, ge=3, description="neighbours for the 2D normals of the "
                                    "degeneracy test")
+
+    def for_noise(self, scale: float) -> "EstimationConfig":
+        """The settings a robot's filter runs with under noise.scale (icp_sigma_follows_noise)."""
+        if not self.icp_sigma_follows_noise or scale <= 1.0:
+            return self
+        return self.model_copy(update={"icp_rel_sigma_xy": self.icp_rel_sigma_xy * scale})
