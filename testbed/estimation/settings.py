@@ -31,8 +31,8 @@ class EstimationConfig(Section):
     icp_sigma_follows_noise: bool = Field(
         True, description="above nominal noise (noise.scale > 1) icp_rel_sigma_xy grows with the "
         "scale, as the depth noise behind an increment's error does; below it, it stays (the rest "
-        "of that error is the clouds' sampling). At 2x noise on the localize route: EKF ATE 0.27 m "
-        "(mean of 5 seeds) with 0.04, against 0.34 with 0.02")
+        "of that error is the clouds' sampling). On the localize route, EKF ATE median of 5 seeds: "
+        "0.315 m against 0.326 at 2x noise (mean 0.272 against 0.344), 0.591 against 1.228 at 3x")
     icp_rel_sigma_theta: float = Field(0.007, gt=0, description="std of one ICP increment [rad]")
     icp_odom_gate_k: float = Field(
         4.0, gt=0, description="reject ICP increments more than this many sigmas "
