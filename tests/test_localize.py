@@ -76,6 +76,7 @@ def test_each_robot_s_filter_runs_with_the_settings_for_its_noise():
     from testbed import config
     from testbed.episode import Episode
 
-    cfg = config.load("small", overrides=["noise.scale=2.0", "perception.mode=realistic"], mode="oracle", robots=1)
+    cfg = config.load("small", overrides=["noise.scale=2.0", "perception.mode=realistic"],
+                      mode="oracle", robots=1)
     ep = Episode(cfg)
     assert ep.sensing[0].loc.cfg.icp_rel_sigma_xy == 2 * cfg.estimation.icp_rel_sigma_xy

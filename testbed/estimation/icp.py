@@ -24,8 +24,8 @@ against KISS-ICP's local map, which drifts with the robot, so fusing it as indep
 the filter's covariance shrink to ICP's 5 cm while it was metres off. `icp_update: absolute`
 (the default before the Manhattan heading) stays for comparison; it moves the ICP frame onto
 the filter after icp_reanchor_after gated frames in a row (once ICP has slipped, the gate would
-otherwise reject it for good). Above nominal noise an increment's
-std grows with noise.scale (EstimationConfig.for_noise).
+otherwise reject it for good). Above nominal noise an increment's std grows with noise.scale
+(EstimationConfig.for_noise).
 """
 from __future__ import annotations
 
