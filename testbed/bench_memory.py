@@ -39,8 +39,9 @@ TOLERANCE_MIB = 16.0       # growth allowed beyond what the structures account f
 TOP_SITES = 12             # allocation sites listed with heap=True
 # Estimated bytes per element of the structures that grow, for the accounting in the verdict.
 # Anchor maps are counted exactly, by their arrays' bytes (scene_anchor_bytes: the fused map
-# also keeps a variance sum per source robot); references: key, position, variance. KISS-ICP 1.3's voxel hash map, measured in a fresh process: ~180 B a voxel (hash
-# slot, point vector) and ~48 B a point.
+# also keeps a variance sum per source robot); references: key, position, variance.
+# KISS-ICP 1.3's voxel hash map, measured in a fresh process: ~180 B a voxel (hash slot, point
+# vector) and ~48 B a point.
 # Python rows: a pointer per column plus the floats they hold; a key tuple in a set ~150 B.
 # A channel record (a dataclass with each receiver's outcome, six robots): 577 B by tracemalloc.
 # Snapshots are counted exactly.
