@@ -2,7 +2,11 @@
 
 Pipeline (all in the robot's *estimated* world frame):
 1. back-project valid depth (optionally every `stride`-th pixel), drop points beyond
-   max_range from the camera, on the floor (z <= min_z) or above max_z (ceiling);
+   max_range from the camera, level the cloud on the floor plane it shows
+   (sensors/floor_plane.py), and drop points on the floor (z <= min_z) or above max_z
+   (ceiling). Without the levelling, a base pitched by its load lifted far floor over the
+   cut: rows of floor anchors, one per depth level, which registrations took for repeating
+   walls (position fixes 0.4-0.6 m wrong at nominal noise);
 2. Open3D voxel downsampling (one averaged point per occupied voxel);
 3. Open3D statistical outlier removal (isolated voxels: depth noise, flying pixels);
 4. budget: at most `budget` anchors, chosen deterministically for spatial spread (below).
@@ -24,6 +28,7 @@ import numpy as np
 import open3d as o3d
 
 from testbed.sensors.camera_model import Intrinsics, T_robot_camera, depth_to_points_optical, se2_matrix
+from testbed.sensors.floor_plane import level_on_floor
 
 RANGE_SCALE_M = 4.0    # range at which the range factor of the confidence halves
 SUPPORT_PIXELS = 4.0   # raw pixels per voxel for ~63 % of full support
@@ -62,8 +67,10 @@ class SparseAnchors:
         rng = np.linalg.norm(p_cam, axis=1)
         near = rng <= self.max_range
         p_cam, rng = p_cam[near], rng[near]
-        T = se2_matrix(*pose) @ T_robot_camera(cam_x, cam_z)
-        p_world = p_cam @ T[:3, :3].T + T[:3, 3]
+        T = T_robot_camera(cam_x, cam_z)
+        p_robot = level_on_floor(p_cam @ T[:3, :3].T + T[:3, 3])
+        T = se2_matrix(*pose)
+        p_world = p_robot @ T[:3, :3].T + T[:3, 3]
         band = (p_world[:, 2] > self.min_z) & (p_world[:, 2] < self.max_z)
         return p_world[band], rng[band]
 
