@@ -34,6 +34,34 @@ def frame():
     return cam.K, f.depth
 
 
+def _render_pitched(pitch_rad: float):
+    """A camera pitched down by pitch_rad (a base tipped by its load) over a long, bare floor
+    with one far wall, and that wall's box."""
+    c = p.connect(p.DIRECT)
+    wall = (7.5, -5.0, 0.0, 7.7, 5.0, 2.5)
+    lo, hi = np.array(wall[:3]), np.array(wall[3:])
+    for centre, half, rgba in [((5, 0, -0.05), (10, 10, 0.05), FLOOR_COLOUR),
+                               ((lo + hi) / 2, (hi - lo) / 2, KIND_COLOURS["shelf"])]:
+        vis = p.createVisualShape(p.GEOM_BOX, halfExtents=list(half), rgbaColor=rgba, physicsClientId=c)
+        p.createMultiBody(0, -1, vis, basePosition=list(centre), physicsClientId=c)
+    cam = RgbdCamera(CameraConfig(), c)
+    ca, sa = math.cos(pitch_rad), math.sin(pitch_rad)
+    R = np.array([[ca, 0.0, sa], [0.0, 1.0, 0.0], [-sa, 0.0, ca]])   # +x tipped down
+    f = cam.render(np.array([CAM_X, 0.0, CAM_Z]), R, 0.0)
+    p.disconnect(c)
+    return (cam.K, f.depth), wall
+
+
+def test_a_pitched_camera_puts_no_anchors_on_the_floor():
+    # Read with a level camera, the floor 6 m ahead of a camera pitched 2 degrees down
+    # climbs 0.2 m: over the floor cut, in rows that registrations take for walls.
+    frame, wall = _render_pitched(math.radians(2.0))
+    pts, _ = _extract(SparseAnchors(), frame)
+    assert len(pts) > 50
+    off_wall = surface_distance(pts, [wall]) > 0.15
+    assert off_wall.sum() <= 0.02 * len(pts)
+
+
 def _extract(anchors, frame, pose=POSE, depth=None):
     K, d = frame
     return anchors.extract(d if depth is None else depth, K, pose, CAM_X, CAM_Z)
