@@ -28,7 +28,7 @@ import numpy as np
 import open3d as o3d
 
 from testbed.sensors.camera_model import Intrinsics, T_robot_camera, depth_to_points_optical, se2_matrix
-from testbed.sensors.floor_plane import level_on_floor
+from testbed.sensors.floor_plane import Levelling, apply_levelling, floor_levelling
 
 RANGE_SCALE_M = 4.0    # range at which the range factor of the confidence halves
 SUPPORT_PIXELS = 4.0   # raw pixels per voxel for ~63 % of full support
@@ -47,9 +47,11 @@ class SparseAnchors:
         self.max_range = float(max_range)
 
     def extract(self, depth: np.ndarray, K: Intrinsics, pose: tuple[float, float, float],
-                cam_x: float, cam_z: float, stride: int = 1) -> tuple[np.ndarray, np.ndarray]:
-        """Anchors (N x 3 float64, estimated world frame) and their confidences (N,)."""
-        p_world, rng = self._points(depth, K, pose, cam_x, cam_z, stride)
+                cam_x: float, cam_z: float, stride: int = 1,
+                levelling: Levelling | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """Anchors (N x 3 float64, estimated world frame) and their confidences (N,).
+        levelling: this frame's (from self.levelling), when the caller has it already."""
+        p_world, rng = self._points(depth, K, pose, cam_x, cam_z, stride, levelling)
         if len(p_world) == 0:
             return np.zeros((0, 3)), np.zeros(0)
         pts, rng_mean, count = self._voxelise(p_world, rng)
@@ -61,14 +63,28 @@ class SparseAnchors:
 
     # ------------------------------------------------------------------ steps
 
-    def _points(self, depth, K, pose, cam_x, cam_z, stride):
-        """Valid points in the estimated world frame and their range from the camera."""
+    def levelling(self, depth: np.ndarray, K: Intrinsics, cam_x: float, cam_z: float,
+                  stride: int = 1) -> Levelling | None:
+        """The floor levelling of this frame's cloud (sensors/floor_plane.py), for extract and
+        for the frame's edges (perception/edges.py: edge_bev), which see too little floor."""
+        return floor_levelling(self._robot_points(depth, K, cam_x, cam_z, stride)[0])
+
+    def _robot_points(self, depth, K, cam_x, cam_z, stride):
+        """Valid points within range in the robot frame, and their range from the camera."""
         p_cam = depth_to_points_optical(np.asarray(depth), K, stride)
         rng = np.linalg.norm(p_cam, axis=1)
         near = rng <= self.max_range
         p_cam, rng = p_cam[near], rng[near]
         T = T_robot_camera(cam_x, cam_z)
-        p_robot = level_on_floor(p_cam @ T[:3, :3].T + T[:3, 3])
+        return p_cam @ T[:3, :3].T + T[:3, 3], rng
+
+    def _points(self, depth, K, pose, cam_x, cam_z, stride, levelling=None):
+        """Valid points in the estimated world frame, levelled on the floor, and their range
+        from the camera."""
+        p_robot, rng = self._robot_points(depth, K, cam_x, cam_z, stride)
+        if levelling is None:
+            levelling = floor_levelling(p_robot)
+        p_robot = apply_levelling(p_robot, levelling)
         T = se2_matrix(*pose)
         p_world = p_robot @ T[:3, :3].T + T[:3, 3]
         band = (p_world[:, 2] > self.min_z) & (p_world[:, 2] < self.max_z)

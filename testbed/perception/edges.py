@@ -16,6 +16,7 @@ import cv2
 import numpy as np
 
 from testbed.sensors.camera_model import Intrinsics, T_robot_camera, pixel_grid, se2_matrix
+from testbed.sensors.floor_plane import Levelling, apply_levelling
 
 ORIGIN_SNAP = 8  # grid origins are multiples of ORIGIN_SNAP cells
 
@@ -133,12 +134,14 @@ def bev_origin(xy: tuple[float, float], grid: int = 256, cell: float = 0.05) -> 
 def edge_bev(edge_prob: np.ndarray, depth: np.ndarray, K: Intrinsics,
              pose: tuple[float, float, float], cam_x: float, cam_z: float, threshold: float,
              grid: int = 256, cell: float = 0.05, z_min: float = 0.05, z_max: float = 2.0,
-             max_range: float = 8.0) -> tuple[np.ndarray, tuple[float, float]]:
+             max_range: float = 8.0, levelling: Levelling | None = None) -> tuple[np.ndarray, tuple[float, float]]:
     """Bird's-eye edge mask in the estimated world frame.
 
     Pixels with edge_prob > threshold and valid depth are lifted to 3D and kept at obstacle
     heights (z_min < z < z_max: floor texture edges and the far ceiling drop out) and within
-    max_range of the camera (the far-plane background of a clean render is not a surface). Returns
+    max_range of the camera (the far-plane background of a clean render is not a surface).
+    levelling: the frame's floor levelling (SparseAnchors.levelling), so that a base pitched
+    by its load does not lift far floor edges over z_min; None: a level camera. Returns
     (mask bool grid x grid indexed [i along x, j along y], origin (x0, y0))."""
     origin = bev_origin(pose[:2], grid, cell)
     mask = np.zeros((grid, grid), bool)
@@ -150,8 +153,10 @@ def edge_bev(edge_prob: np.ndarray, depth: np.ndarray, K: Intrinsics,
     d = depth[sel].astype(np.float64)
     p_cam = np.stack([xn[sel] * d, yn[sel] * d, d], axis=1)
     p_cam = p_cam[np.einsum("ij,ij->i", p_cam, p_cam) <= max_range ** 2]
-    T_world_cam = se2_matrix(*pose) @ T_robot_camera(cam_x, cam_z)
-    p_world = p_cam @ T_world_cam[:3, :3].T + T_world_cam[:3, 3]
+    T = T_robot_camera(cam_x, cam_z)
+    p_robot = apply_levelling(p_cam @ T[:3, :3].T + T[:3, 3], levelling)
+    T = se2_matrix(*pose)
+    p_world = p_robot @ T[:3, :3].T + T[:3, 3]
     p_world = p_world[(p_world[:, 2] > z_min) & (p_world[:, 2] < z_max)]
     ij = np.floor((p_world[:, :2] - origin) / cell).astype(np.int64)
     ok = ((ij >= 0) & (ij < grid)).all(axis=1)

@@ -11,41 +11,55 @@ import math
 
 import numpy as np
 
+Levelling = tuple[np.ndarray, float]   # rotation R and height shift dz: level = p @ R.T, z -= dz
 
-def level_on_floor(p: np.ndarray, band: float = 0.03, max_tilt: float = 0.05,
-                   trials: int = 40) -> np.ndarray:
-    """Rotate (and shift) a robot-frame cloud so that the floor seen in it lies at z = 0.
+def floor_levelling(p: np.ndarray, band: float = 0.03, max_tilt: float = 0.05,
+                    trials: int = 40) -> Levelling | None:
+    """The rotation R and height shift dz that lay the floor seen in a robot-frame cloud at
+    z = 0 (level = p @ R.T, then z -= dz); None with too few floor points or an implausible
+    plane.
 
-    The floor plane is found by a small RANSAC among the
-    points a tilt of at most max_tilt allows (fixed sample seed: deterministic), refined by
-    least squares on its inliers; the cloud is then rotated so that plane is level. With too
-    few floor points or an implausible plane the cloud is returned unchanged."""
+    The floor plane is found by a small RANSAC among the points a tilt of at most max_tilt
+    allows (fixed sample seed: deterministic), refined by least squares on its inliers."""
     horiz = np.hypot(p[:, 0], p[:, 1])
     q = p[np.abs(p[:, 2]) < band + max_tilt * horiz]
     if len(q) < 30:
-        return p
+        return None
     idx = np.random.default_rng(0).integers(0, len(q), (trials, 3))
     a, b, c = q[idx[:, 0]], q[idx[:, 1]], q[idx[:, 2]]
     nrm = np.cross(b - a, c - a)
     length = np.linalg.norm(nrm, axis=1)
     good = length > 1e-6
     if not good.any():
-        return p
+        return None
     nrm, a = nrm[good] / length[good, None], a[good]
-    d = np.abs((q[None] - a[:, None]) @ nrm[..., None])[..., 0]     # trials x points
+    d = np.abs(q @ nrm.T - np.einsum("ij,ij->i", a, nrm)).T          # trials x points
     inl = d[np.argmax((d < band).sum(axis=1))] < band
     A = np.column_stack([q[inl, 0], q[inl, 1], np.ones(inl.sum())])
     (ga, gb, gc), *_ = np.linalg.lstsq(A, q[inl, 2], rcond=None)
     if inl.sum() < 30 or math.hypot(ga, gb) > max_tilt or abs(gc) > 0.1:
-        return p
+        return None
     n = np.array([-ga, -gb, 1.0]) / math.sqrt(ga * ga + gb * gb + 1.0)   # floor normal
     v = np.cross(n, [0.0, 0.0, 1.0])          # rotation axis * sin(angle), taking n to +z
     s = float(np.linalg.norm(v))
     if s < 1e-9:
-        return p - [0.0, 0.0, gc]
+        return np.eye(3), gc
     k = v / s
     Kx = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
     R = np.eye(3) + s * Kx + (1 - n[2]) * Kx @ Kx                      # Rodrigues
+    return R, gc * n[2]   # (0, 0, gc) lies on the plane; rotated, it sits at height gc n_z
+
+
+def apply_levelling(p: np.ndarray, levelling: Levelling | None) -> np.ndarray:
+    """A robot-frame cloud under floor_levelling's result (None: unchanged)."""
+    if levelling is None:
+        return p
+    R, dz = levelling
     out = p @ R.T
-    out[:, 2] -= gc * n[2]   # (0, 0, gc) lies on the plane; rotated, it sits at height gc n_z
+    out[:, 2] -= dz
     return out
+
+
+def level_on_floor(p: np.ndarray, **kwargs) -> np.ndarray:
+    """The cloud rotated (and shifted) so that the floor seen in it lies at z = 0."""
+    return apply_levelling(p, floor_levelling(p, **kwargs))
