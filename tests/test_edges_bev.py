@@ -201,3 +201,28 @@ def test_bev_cells_round_trip():
     xy = bev_cells_to_world(mask, (1.0, -2.0), 0.1)
     assert np.allclose(sorted(xy.tolist()), [[1.35, -1.45], [2.05, -1.95]])
     assert bev_cells_to_world(np.zeros((4, 4), bool), (0, 0), 0.1).shape == (0, 2)
+
+
+def test_bev_levelled_on_the_floor_keeps_a_pitched_floor_out():
+    # A camera pitched 2 degrees down (a base tipped by its load), every pixel an edge: read
+    # with a level camera the far floor climbs over z_min; levelled on the floor the frame
+    # shows (the anchors' fit), only the wall is left.
+    from testbed.perception.anchors import SparseAnchors
+
+    c = p.connect(p.DIRECT)
+    _box(c, (5, 0, -0.05), (10, 10, 0.05), FLOOR_COLOUR)
+    _box(c, (6.1, 0.0, 1.25), (0.1, 5.0, 1.25), KIND_COLOURS["shelf"])   # its face at x = 6
+    cam = RgbdCamera(CameraConfig(), c)
+    a = math.radians(2.0)
+    R = np.array([[math.cos(a), 0.0, math.sin(a)], [0.0, 1.0, 0.0], [-math.sin(a), 0.0, math.cos(a)]])
+    f = cam.render(np.array([CAM_X, 0.0, CAM_Z]), R, 0.0)
+    p.disconnect(c)
+    every = np.ones_like(f.depth)
+    level = SparseAnchors().levelling(f.depth, cam.K, CAM_X, CAM_Z, stride=2)
+    assert level is not None
+    for levelling, floor_cells in ((None, True), (level, False)):
+        mask, origin = edge_bev(every, f.depth, cam.K, (0.0, 0.0, 0.0), CAM_X, CAM_Z, 0.5,
+                                levelling=levelling)
+        xy = bev_cells_to_world(mask, origin, CELL)
+        assert len(xy) > 20
+        assert (xy[:, 0] < 5.8).any() == floor_cells
