@@ -6,7 +6,7 @@ Pipeline (all in the robot's *estimated* world frame):
    (sensors/floor_plane.py), and drop points on the floor (z <= min_z) or above max_z
    (ceiling). Without the levelling, a base pitched by its load lifted far floor over the
    cut: rows of floor anchors, one per depth level, which registrations took for repeating
-   walls (position fixes 0.4-0.6 m wrong at nominal noise);
+   walls (position fixes 0.4-0.5 m wrong at nominal noise);
 2. Open3D voxel downsampling (one averaged point per occupied voxel);
 3. Open3D statistical outlier removal (isolated voxels: depth noise, flying pixels);
 4. budget: at most `budget` anchors, chosen deterministically for spatial spread (below).

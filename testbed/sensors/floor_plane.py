@@ -2,9 +2,9 @@
 
 The base pitches by a degree or two on its casters when it accelerates, brakes or carries a
 box; the camera pitches with it, so under a level-camera model the floor climbs with range
-(5 cm at 2 m) and passes any fixed height cut, and walls lean. KISS-ICP's clouds and the
-anchors are both levelled here before their floor cut (perception/mapping.py fits the same
-plane per pixel for the occupancy grid)."""
+(5 cm at 2 m) and passes any fixed height cut, and walls lean. KISS-ICP's clouds, the anchors
+and the BEV edges are levelled here before their floor cut (perception/mapping.py fits the
+same plane per pixel for the occupancy grid)."""
 from __future__ import annotations
 
 import math
@@ -12,6 +12,7 @@ import math
 import numpy as np
 
 Levelling = tuple[np.ndarray, float]   # rotation R and height shift dz: level = p @ R.T, z -= dz
+
 
 def floor_levelling(p: np.ndarray, band: float = 0.03, max_tilt: float = 0.05,
                     trials: int = 40) -> Levelling | None:
