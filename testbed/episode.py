@@ -196,6 +196,7 @@ class Episode:
         self.entity_log = EntityLog(self.world.target_labels, cfg.scene.object_gate_m,   # scoring only
                                     entities_file)
         self.snapshots = SnapshotTaker(cfg.run.snapshot_every, cfg.run.snapshot_robot)
+        self.fix_errors: list[float] = []   # scoring only: each position fix's z against the truth
 
     # ------------------------------------------------------------------ setup
 
@@ -469,6 +470,7 @@ class Episode:
         with self.prof.stage("fusion"):
             fix = reloc.fix(t, anchors, a.pose[:2], a.cov)
             if fix is not None:
+                self.fix_errors.append(float(np.hypot(*(fix.z - self.robots[i].true_pose()[:2]))))
                 before, cov_before = np.array(a.pose[:2]), a.cov
                 self.sensing[i].position_fix(fix, a)
                 moved = np.array(a.pose[:2]) - before
@@ -556,6 +558,10 @@ class Episode:
                                        for s, _ in scenes])
             if scenes[0][0].relocalizer is not None:   # cooperative localization (scene/relocalize.py)
                 out["position_fixes_by_robot"] = [s.relocalizer.accepted for s, _ in scenes]
+                # how far each fix's measurement was from the true position (a wrong fix is one
+                # that registered a view at a wrong offset, e.g. on repeating structure)
+                out["position_fix_error_median_m"] = _median(self.fix_errors)
+                out["position_fix_error_max_m"] = max(self.fix_errors) if self.fix_errors else None
         return out
 
     def _ate_metrics(self) -> dict:

@@ -140,9 +140,12 @@ def test_a_realistic_semantic_episode_fixes_positions_from_teammates(tmp_path):
     assert len(fixes) == 2 and sum(fixes) > 0
     events = pq.read_table(tmp_path / "on" / "trace.parquet").column("events").to_pylist()
     assert sum(e.count("fix:") for e in events) == sum(fixes)
+    # scored against the truth: the fixes of loose settings are not exact, but not wild either
+    assert 0 < m["position_fix_error_median_m"] <= m["position_fix_error_max_m"] < 2.0
     off = config.load("small", overrides=loose + ["scene.relocalize=false", "run.max_steps=3"],
                       mode="semantic", seed=1)
-    assert "position_fixes_by_robot" not in run_to_dir(off, tmp_path / "off", plot=False)
+    m_off = run_to_dir(off, tmp_path / "off", plot=False)
+    assert "position_fixes_by_robot" not in m_off and "position_fix_error_median_m" not in m_off
 
 
 def test_own_anchors_become_references_only_when_asked(monkeypatch):

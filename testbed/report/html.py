@@ -126,7 +126,8 @@ def summary_table(rows: list[dict]) -> str:
 
 
 # scored against ground truth by each run (metrics.json); shown where some run has them
-QUALITY_METRICS = [("ate_ekf_m", "ATE EKF [m]"), ("anchor_error_m", "anchor error [m]"),
+QUALITY_METRICS = [("ate_ekf_m", "ATE EKF [m]"), ("position_fix_error_median_m", "position fix error [m]"),
+                   ("anchor_error_m", "anchor error [m]"),
                    ("anchor_error_fitted_m", "anchor error, fitted [m]"),
                    ("object_error_mission_m", "object error, mission [m]"),
                    ("max_duplicate_lifetime_steps", "longest duplicate [steps]"),
