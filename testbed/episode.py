@@ -442,19 +442,18 @@ class Episode:
         talker, a, rb = self.talkers[i], self.agents[i], self.robots[i]
         static = np.where(seen.targets | seen.teammates, np.nan, seen.depth)
         p = self.cfg.perception
-        with self.prof.stage("anchors"):   # one floor fit for the frame's edges and anchors
+        with self.prof.stage("anchors"):   # the frame's floor fit serves its edges too
             level = self.anchors.levelling(static, self.camera.K, rb.cam_x, rb.cam_z, stride=2)
+            pts, conf = self.anchors.extract(static, self.camera.K, a.pose, rb.cam_x, rb.cam_z, stride=2,
+                                             levelling=level)
+            talker.on_anchors(pts, conf)
+            a.know.scene.add_own_anchors(pts, conf, a.cov)
         with self.prof.stage("edges"):
             mask, origin = edge_bev(prob, static, self.camera.K, a.pose, rb.cam_x, rb.cam_z, p.edge_threshold,
                                     grid=p.edge_grid, cell=p.edge_cell_m, levelling=level)
             cells = bev_cells_to_world(mask, origin, p.edge_cell_m)
             talker.on_edges(cells)
             a.know.scene.add_edges(cells)
-        with self.prof.stage("anchors"):
-            pts, conf = self.anchors.extract(static, self.camera.K, a.pose, rb.cam_x, rb.cam_z, stride=2,
-                                             levelling=level)
-            talker.on_anchors(pts, conf)
-            a.know.scene.add_own_anchors(pts, conf, a.cov)
         return pts
 
     def _relocalize(self, i: int, t: float, anchors: np.ndarray) -> None:
