@@ -91,7 +91,7 @@ def check_quantisation(m, d):
     """Decoded values lie within half a quantisation step of the originals."""
     f32 = 1e-3  # float32 relative rounding on values up to 1e4
     h, g = m.header, d.header
-    assert (g.robot_id, g.seq, g.stamp) == (h.robot_id, h.seq, h.stamp)
+    assert (g.robot_id, g.seq) == (h.robot_id, h.seq) and close(g.stamp, h.stamp, 0.0005 + 1e-9)   # ms
     assert all(close(getattr(g, k), getattr(h, k), f32) for k in ("x", "y", "theta"))
     if isinstance(m, SemanticUpdate):
         assert (m.edges is None) == (d.edges is None) and (m.anchors is None) == (d.anchors is None)
@@ -159,6 +159,51 @@ def test_compression_only_when_smaller():
     for m in (dense, sparse):
         assert len(encode(m)) <= len(encode(m, compress=False))
         assert np.array_equal(decode(encode(m)).edges.mask, m.edges.mask)
+
+
+def wall_anchors(rng, n_voxels=300, voxel=0.25):
+    """Anchors as the talker sends them: one a voxel, on two walls, sorted by voxel."""
+    keys = set()
+    while len(keys) < n_voxels:
+        along, up = int(rng.integers(0, 120)), int(rng.integers(0, 10))
+        keys.add((along, 8, up) if rng.random() < 0.5 else (40, along, up))
+    keys = np.array(sorted(keys))
+    pts = (keys + rng.uniform(0, 1, keys.shape)) * voxel
+    return Anchors(pts, rng.uniform(0.3, 1, len(pts)))
+
+
+def _encoding_byte(section: bytes, head_size: int) -> int:
+    return section[head_size]
+
+
+def test_filtered_sections_win_on_structured_data_and_decode_exactly():
+    rng = np.random.default_rng(4)
+    a = wall_anchors(rng)
+    filtered = codec._enc_anchors(a, True)
+    assert _encoding_byte(filtered, codec._ANCHORS.size) == codec.FILTERED
+    plain = codec._anchor_stream(*_offsets_and_conf(a), (16, 12, 4))
+    assert len(filtered) < 0.85 * (codec._ANCHORS.size + codec._SECTION.size + len(zlib.compress(plain, 9)))
+    mask = np.zeros((256, 256), bool)
+    mask[40, 10:200] = mask[30:220, 90] = mask[150, 120:250] = True
+    edges = codec._enc_edges(EdgeMask(mask, 0.05), True)
+    assert _encoding_byte(edges, codec._EDGES.size) == codec.FILTERED
+    assert len(edges) < codec._EDGES.size + codec._SECTION.size + len(zlib.compress(np.packbits(mask).tobytes(), 9))
+    m = SemanticUpdate(Header(1, 2, 3.0), EdgeMask(mask, 0.05), a)
+    d = decode(encode(m))
+    assert np.array_equal(d.edges.mask, mask) and np.abs(d.anchors.points - a.points).max() <= 0.005 + 1e-9
+    assert encode(d) == encode(m) and encode(d, compress=False) == encode(m, compress=False)
+
+
+def _offsets_and_conf(a):
+    idx = np.round(a.points / a.step_m).astype(np.int64)
+    return idx - idx.min(axis=0), np.round(a.conf * 15).astype(np.int64)
+
+
+def test_header_covariance_in_float16_saturates():
+    cov = np.array([[0.0123, 1e-5, 0.0], [1e-5, 4.5, -0.002], [0.0, -0.002, 1e6]])
+    g = decode(encode(Heartbeat(Header(0, 1, 2.0, cov=cov)))).header
+    assert np.allclose(g.cov[:2, :2], cov[:2, :2], rtol=1e-3, atol=1e-7)
+    assert g.cov[2, 2] == codec.F16_MAX and np.array_equal(g.cov, g.cov.T)
 
 
 def test_anchor_layouts_and_span_limit():
@@ -230,6 +275,7 @@ def test_fuzz_100k_mutated_packets_raise_only_codec_error():
         encode(Heartbeat(h, True, 4, (1.0, 2.0))),
         encode(RawPayload(h, rng.integers(0, 255, (6, 8, 3), dtype=np.uint8), rng.integers(0, 9000, (6, 8), dtype=np.uint16), 5, 5, 4, 3)),
         encode(RawPayload(h, cloud=rng.normal(size=(10, 3)))),
+        encode(SemanticUpdate(h, EdgeMask(np.eye(24, dtype=bool), 0.1), wall_anchors(rng, 40))),   # filtered sections
         *split_packet(encode(Claim(h, 7, 3, 1.5, 2.0)), 3, 1, 40),
     ]
     kinds = (SemanticUpdate, Claim, StatusChange, Heartbeat, RawPayload, Fragment)
@@ -320,11 +366,11 @@ def test_reported_sizes():
     """The sizes quoted in the docs, pinned so changes are deliberate."""
     rng = np.random.default_rng(0)
     h = Header(1, 7, 12.5, 3.2, 4.1, 0.3, np.eye(3))
-    assert len(encode(Claim(h, 5, 1, 12.5, 4.2))) == 77
-    assert len(encode(Heartbeat(h, True, 5))) == 65
-    assert len(encode(sample_update(rng), compress=False)) == 7 + 53 + 1 + (25 + 8192) + (28 + 7200) + (2 + 4 + 20 * 20)  # 15,912
+    assert len(encode(Claim(h, 5, 1, 12.5, 4.2))) == 61
+    assert len(encode(Heartbeat(h, True, 5))) == 49
+    assert len(encode(sample_update(rng), compress=False)) == 7 + 37 + 1 + (25 + 8192) + (28 + 7200) + (2 + 4 + 20 * 20)  # 15,896
     raw = RawPayload(h, np.zeros((72, 96, 3), np.uint8), np.zeros((72, 96), np.uint16), 80, 80, 48, 36)
-    assert len(encode(raw)) == 96 * 72 * 5 + 81
+    assert len(encode(raw)) == 96 * 72 * 5 + 65
 
 
 def test_the_fix_shift_travels_in_millimetres_modulo_65_m():

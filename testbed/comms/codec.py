@@ -10,7 +10,8 @@ verified once reassembled. Decoding anything malformed raises CodecError and not
 
 Quantisation (decoded values are exactly these; re-encoding a decoded message gives the same
 bytes, and every rounding below is to the nearest step, so the error is at most half a step):
-- header: stamp float64; pose x, y, theta and the covariance's upper triangle float32; the
+- header: stamp u32 in milliseconds (0 .. 49 days); pose x, y, theta float32; the
+  covariance's upper triangle float16 (about 3 significant digits, saturating at +-65504); the
   sender's position-fix shift int16 at 1 mm, wrapped (decoded into [-32.768, 32.767] m).
 - edge mask: 1 bit per cell (np.packbits, row-major, zero padding); cell size, origin and yaw
   float32.
@@ -27,8 +28,17 @@ bytes, and every rounding below is to the nearest step, so the error is at most 
 - heartbeat: flags u8 (busy, has goal), target u32 (0xFFFFFFFF = none), goal 2 x float32.
 - raw: RGB-D (rgb bytes, depth uint16 mm, intrinsics float32) or cloud (float32 Nx3); never
   compressed: the raw baseline sends what the sensor gives.
-Mask and anchor sections are zlib-compressed (level 9) only when that makes them smaller; a
-per-section byte says which.
+Mask and anchor sections go in the shortest of three encodings, a per-section byte says which:
+plain; zlib (level 9); or the section's own lossless transform, then zlib:
+- masks: the gaps between set cells (row-major), as byte planes;
+- anchors: each grid index split into a coarse cell of k steps (k tried from SPLIT_CELLS: at
+  1 cm steps and 0.25 m voxels, 25 is the voxel; the others are within 0.3 % of the best on
+  the warehouse's anchors) and the remainder within it; the coarse cells
+  delta-coded in message order (the talker sends its anchors sorted by voxel), all fields as
+  byte planes. A remainder within a voxel is near uniform, a coarse cell repeats or steps by
+  one, so zlib finds what the fixed 48-bit layout spreads over bytes.
+The plain encoding is the paper's budget exactly (1 bit a cell, 48 bits an anchor); the others
+decode to those same bits.
 """
 from __future__ import annotations
 
@@ -64,8 +74,8 @@ MAX_PACKET_BYTES = 64 << 20      # nothing this testbed sends comes close
 
 _PRELUDE = struct.Struct(">BBB")                 # version, type, tag length
 _CRC = struct.Struct(">I")
-_HEADER = struct.Struct(">BId3f6f2h")            # robot, seq, stamp, pose, cov upper triangle, fix shift
-_SECTION = struct.Struct(">BI")                  # encoding (0 plain, 1 zlib), stored length
+_HEADER = struct.Struct(">BII3f6e2h")            # robot, seq, stamp ms, pose, cov upper triangle, fix shift
+_SECTION = struct.Struct(">BI")                  # encoding (PLAIN, ZLIB, FILTERED), stored length
 _EDGES = struct.Struct(">HH4f")                  # H, W, cell, origin x, origin y, yaw
 _ANCHORS = struct.Struct(">If3B3i")              # N, step, xy/z/conf bits, origin index
 _CLAIM = struct.Struct(">IBdf")
@@ -84,7 +94,9 @@ OBJ_STEP_M = 0.01
 SIGMA_STEP_M = 0.001
 THETA_STEP = 2 * math.pi / 65536
 FRAGMENT_OVERHEAD = _PRELUDE.size + _FRAGMENT.size + _CRC.size
-PLAIN, ZLIB = 0, 1
+PLAIN, ZLIB, FILTERED = 0, 1, 2   # FILTERED: the section's own transform, then zlib
+SPLIT_CELLS = (16, 20, 25, 32)   # coarse cell sides tried for anchors, in grid steps
+F16_MAX = 65504.0
 
 
 # ---------------------------------------------------------------- small checked conversions
@@ -161,16 +173,30 @@ class _Reader:
 
 # ---------------------------------------------------------------- sections
 
-def _maybe_compress(raw: bytes, compress: bool) -> bytes:
+def _section(plain: bytes, compress: bool, filtered=None) -> bytes:
+    """The shortest of plain, zlib and filtered() (the section's own transform, zlib'd)."""
+    enc, data = PLAIN, plain
     if compress:
-        z = zlib.compress(raw, 9)
-        if len(z) < len(raw):
-            return _SECTION.pack(ZLIB, len(z)) + z
-    return _SECTION.pack(PLAIN, len(raw)) + raw
+        for e, d in ((ZLIB, lambda: zlib.compress(plain, 9)), (FILTERED, filtered)):
+            if d is not None and len(out := d()) < len(data):
+                enc, data = e, out
+    return _SECTION.pack(enc, len(data)) + data
 
 
-def _read_section(r: _Reader, expected: int) -> bytes:
-    """A possibly compressed section whose plain size the decoder already knows."""
+def _inflate(data, limit: int, exact: int | None = None) -> bytes:
+    """A zlib stream of at most limit bytes (exactly `exact` when given): no decompression bombs."""
+    d = zlib.decompressobj()
+    try:
+        out = d.decompress(data, limit + 1)
+    except zlib.error as e:
+        raise CodecError(f"bad zlib stream: {e}") from None
+    if len(out) > limit or not d.eof or d.unused_data or d.unconsumed_tail or (exact is not None and len(out) != exact):
+        raise CodecError("zlib section has the wrong size")
+    return out
+
+
+def _read_section(r: _Reader, expected: int, unfilter=None) -> bytes:
+    """A section's plain bytes (the decoder knows their size); unfilter(data) undoes FILTERED."""
     enc, n = r.unpack(_SECTION)
     data = r.take(n)
     if enc == PLAIN:
@@ -178,15 +204,31 @@ def _read_section(r: _Reader, expected: int) -> bytes:
             raise CodecError(f"section holds {n} bytes, expected {expected}")
         return bytes(data)
     if enc == ZLIB and expected > 0:
-        d = zlib.decompressobj()
-        try:
-            out = d.decompress(data, expected)   # max_length: no decompression bombs
-        except zlib.error as e:
-            raise CodecError(f"bad zlib stream: {e}") from None
-        if len(out) != expected or not d.eof or d.unused_data or d.unconsumed_tail:
-            raise CodecError("zlib section has the wrong size")
+        return _inflate(data, expected, expected)
+    if enc == FILTERED and expected > 0 and unfilter is not None:
+        out = unfilter(bytes(data))
+        if len(out) != expected:
+            raise CodecError("filtered section has the wrong size")
         return out
     raise CodecError(f"unknown section encoding {enc}")
+
+
+def _nbytes(max_value: int) -> int:
+    return max(1, (int(max_value).bit_length() + 7) // 8)
+
+
+def _planes(values: np.ndarray, nbytes: int) -> bytes:
+    """Unsigned values as nbytes byte planes, most significant first."""
+    v = np.asarray(values).astype(np.uint64)
+    return b"".join((v >> np.uint64(8 * b) & np.uint64(255)).astype(np.uint8).tobytes()
+                    for b in range(nbytes - 1, -1, -1))
+
+
+def _unplanes(data: bytes, n: int, nbytes: int) -> np.ndarray:
+    out = np.zeros(n, np.uint64)
+    for row in np.frombuffer(data, np.uint8).reshape(nbytes, n):
+        out = out << np.uint64(8) | row.astype(np.uint64)
+    return out
 
 
 def _bits(values: np.ndarray, nbits: int) -> np.ndarray:
@@ -215,15 +257,17 @@ def _enc_header(h: Header) -> bytes:
     cov = np.asarray(h.cov, dtype=float)
     if cov.shape != (3, 3):
         raise CodecError("header cov must be 3x3", "encode")
-    tri = [_f32(v, "cov") for v in cov[_TRIU]]
+    tri = [float(np.float16(np.clip(_float(v, "cov"), -F16_MAX, F16_MAX))) for v in cov[_TRIU]]
+    stamp_ms = _int(round(_float(h.stamp, "stamp") * 1000), 0, 2**32 - 1, "stamp [ms]")
     return _HEADER.pack(_int(h.robot_id, 0, 255, "robot_id"), _int(h.seq, 0, 2**32 - 1, "seq"),
-                        _float(h.stamp, "stamp"), _f32(h.x, "x"), _f32(h.y, "y"),
+                        stamp_ms, _f32(h.x, "x"), _f32(h.y, "y"),
                         _f32(h.theta, "theta"), *tri, _mm16(h.fix_x, "fix_x"), _mm16(h.fix_y, "fix_y"))
 
 
 def _dec_header(r: _Reader, version: int) -> Header:
-    robot, seq, stamp, x, y, theta, *tri, fix_x, fix_y = r.unpack(_HEADER)
-    _finite((stamp, x, y, theta, *tri), "header")
+    robot, seq, stamp_ms, x, y, theta, *tri, fix_x, fix_y = r.unpack(_HEADER)
+    _finite((x, y, theta, *tri), "header")
+    stamp = stamp_ms / 1000
     cov = np.zeros((3, 3))
     cov[_TRIU] = tri
     cov[_TRIU[1], _TRIU[0]] = tri
@@ -241,7 +285,24 @@ def _enc_edges(e: EdgeMask, compress: bool) -> bytes:
         raise CodecError("cell_m must be positive", "encode")
     head = _EDGES.pack(m.shape[0], m.shape[1], cell, _f32(e.origin_x, "origin_x"),
                        _f32(e.origin_y, "origin_y"), _f32(e.yaw, "yaw"))
-    return head + _maybe_compress(np.packbits(m, axis=None).tobytes(), compress)
+
+    def gaps() -> bytes:     # FILTERED: the gaps between set cells, row-major
+        return zlib.compress(_planes(np.diff(np.flatnonzero(m), prepend=-1) - 1, _nbytes(m.size - 1)), 9)
+    return head + _section(np.packbits(m, axis=None).tobytes(), compress, gaps)
+
+
+def _mask_from_gaps(data: bytes, size: int) -> bytes:
+    """The packed plain mask of `size` cells from its FILTERED section (gaps between set cells)."""
+    w = _nbytes(size - 1)
+    raw = _inflate(data, w * size)
+    if len(raw) % w:
+        raise CodecError("gap planes have the wrong size")
+    gaps = _unplanes(raw, len(raw) // w, w)
+    if float(gaps.astype(np.float64).sum()) + len(gaps) > size:
+        raise CodecError("edge cells beyond the mask")
+    flat = np.zeros(size, np.uint8)
+    flat[(np.cumsum(gaps + np.uint64(1)) - np.uint64(1)).astype(np.int64)] = 1
+    return np.packbits(flat).tobytes()
 
 
 def _dec_edges(r: _Reader) -> EdgeMask:
@@ -249,7 +310,7 @@ def _dec_edges(r: _Reader) -> EdgeMask:
     _finite((cell, ox, oy, yaw), "edge mask")
     if h == 0 or w == 0 or cell <= 0:
         raise CodecError("bad edge mask geometry")
-    data = _read_section(r, (h * w + 7) // 8)
+    data = _read_section(r, (h * w + 7) // 8, lambda d: _mask_from_gaps(d, h * w))
     mask = _unpack_exact(data, h * w).reshape(h, w).astype(bool)
     return EdgeMask(mask, cell, ox, oy, yaw)
 
@@ -293,10 +354,58 @@ def _enc_anchors(a: Anchors, compress: bool) -> bytes:
     if n and (off[:, :2].max() >= 1 << xy or off[:, 2].max() >= 1 << zb):
         raise CodecError("anchor span too large for the bit layout; raise step_m", "encode")
     cq = np.round(conf * ((1 << cb) - 1)).astype(np.int64)
-    stream = np.concatenate([_bits(off[:, 0], xy), _bits(off[:, 1], xy), _bits(off[:, 2], zb),
-                             _bits(cq, cb)])
     head = _ANCHORS.pack(n, step, xy, zb, cb, *(int(o) for o in origin))
-    return head + _maybe_compress(np.packbits(stream).tobytes(), compress)
+
+    def split() -> bytes:
+        return min((_split_anchors(off, origin, cq, (xy, zb, cb), k) for k in SPLIT_CELLS), key=len)
+    return head + _section(_anchor_stream(off, cq, (xy, zb, cb)), compress, split)
+
+
+def _anchor_stream(off: np.ndarray, cq: np.ndarray, layout) -> bytes:
+    """The plain section: all x offsets, all y, all z, all confidences, at the layout's widths."""
+    xy, zb, cb = layout
+    return np.packbits(np.concatenate([_bits(off[:, 0], xy), _bits(off[:, 1], xy),
+                                       _bits(off[:, 2], zb), _bits(cq, cb)])).tobytes()
+
+
+def _split_widths(layout, k: int) -> tuple[list[int], int, int]:
+    """Byte widths of the coarse cells (x, y, z), of a remainder and of a confidence."""
+    xy, zb, cb = layout
+    return [_nbytes(((1 << b) - 1) // k + 1) for b in (xy, xy, zb)], _nbytes(k - 1), _nbytes((1 << cb) - 1)
+
+
+def _split_anchors(off: np.ndarray, origin: np.ndarray, cq: np.ndarray, layout, k: int) -> bytes:
+    """FILTERED anchors: k, then zlib of the coarse cells' deltas, the remainders and the
+    confidences as byte planes. Grid index v = (v // k) * k + v % k; cells count from origin's."""
+    v = off + origin
+    coarse = v // k - origin // k
+    qw, rw, cw = _split_widths(layout, k)
+    planes = [_planes(np.diff(coarse[:, j], prepend=0) % (1 << 8 * w), w) for j, w in enumerate(qw)]
+    planes += [_planes(v[:, j] % k, rw) for j in range(3)] + [_planes(cq, cw)]
+    return bytes([k]) + zlib.compress(b"".join(planes), 9)
+
+
+def _unsplit_anchors(data: bytes, n: int, origin: np.ndarray, layout) -> bytes:
+    """The plain section of n anchors from their FILTERED one."""
+    if not data or data[0] < 2:
+        raise CodecError("bad anchor cell size")
+    k = data[0]
+    qw, rw, cw = _split_widths(layout, k)
+    sizes = [n * w for w in (*qw, rw, rw, rw, cw)]
+    raw = _inflate(data[1:], sum(sizes), sum(sizes))
+    ends = np.cumsum(sizes)
+    field = [_unplanes(raw[e - s:e], n, w) for e, s, w in zip(ends, sizes, (*qw, rw, rw, rw, cw))]
+    coarse = [np.cumsum(d) % np.uint64(1 << 8 * w) for d, w in zip(field[:3], qw)]   # wraps mod 2^64: fine
+    rem = np.stack(field[3:6], axis=1).astype(np.int64)
+    cq = field[6].astype(np.int64)
+    if n and (rem.max() >= k or cq.max() >= 1 << layout[2] or max(int(c.max()) for c in coarse) >= 2**40):
+        raise CodecError("anchor remainder or confidence out of range")
+    v = (np.stack(coarse, axis=1).astype(np.int64) + origin // k) * k + rem
+    off = v - origin
+    limits = np.array([1 << layout[0], 1 << layout[0], 1 << layout[1]])
+    if n and ((off < 0) | (off >= limits)).any():
+        raise CodecError("anchor outside its bit layout")
+    return _anchor_stream(off, cq, layout)
 
 
 def _dec_anchors(r: _Reader) -> Anchors:
@@ -305,12 +414,14 @@ def _dec_anchors(r: _Reader) -> Anchors:
     if not (math.isfinite(step) and step > 0):
         raise CodecError("bad anchor step")
     per = 2 * xy + zb + cb
-    bits = _unpack_exact(_read_section(r, (n * per + 7) // 8), n * per)
+    origin = np.array([ox, oy, oz], np.int64)
+    plain = _read_section(r, (n * per + 7) // 8, lambda d: _unsplit_anchors(d, n, origin, (xy, zb, cb)))
+    bits = _unpack_exact(plain, n * per)
     cuts = np.cumsum([0, n * xy, n * xy, n * zb])
     off = np.stack([_unbits(bits[cuts[0]:cuts[1]], n, xy), _unbits(bits[cuts[1]:cuts[2]], n, xy),
                     _unbits(bits[cuts[2]:cuts[3]], n, zb)], axis=1)
     cq = _unbits(bits[cuts[3]:], n, cb)
-    points = (off + np.array([ox, oy, oz], np.int64)).astype(np.float64) * step
+    points = (off + origin).astype(np.float64) * step
     return Anchors(points, cq / ((1 << cb) - 1), step, xy, zb, cb)
 
 
@@ -493,6 +604,11 @@ def _tag(key: bytes, data: bytes, n: int) -> bytes:
 
 def encode(msg, key: bytes | None = None, hmac_bytes: int = 8, compress: bool = True) -> bytes:
     """The packet for msg. key: team key for a truncated HMAC-SHA256 tag (none if empty)."""
+    return encode_sized(msg, key, hmac_bytes, compress)[0]
+
+
+def encode_sized(msg, key: bytes | None = None, hmac_bytes: int = 8, compress: bool = True) -> tuple[bytes, dict]:
+    """The packet and its bits by section (message_kind_bits), from one encoding."""
     try:
         kind, parts = _parts(msg, compress)
     except (struct.error, OverflowError, ValueError, TypeError, AttributeError) as e:
@@ -504,7 +620,11 @@ def encode(msg, key: bytes | None = None, hmac_bytes: int = 8, compress: bool = 
         data += _tag(key, data, tag_len)
     if len(data) + _CRC.size > MAX_PACKET_BYTES:
         raise CodecError("packet too large", "encode")
-    return data + _CRC.pack(zlib.crc32(data))
+    bits = dict.fromkeys(SECTIONS, 0)
+    bits["header"] = 8 * (_PRELUDE.size + tag_len + _CRC.size)
+    for name, b in parts:
+        bits[name] += 8 * len(b)
+    return data + _CRC.pack(zlib.crc32(data)), bits
 
 
 def decode(data, key: bytes | None = None, hmac_bytes: int = 8):
@@ -553,13 +673,7 @@ def _decode(data, key: bytes | None, hmac_bytes: int):
 def message_kind_bits(msg, key: bytes | None = None, hmac_bytes: int = 8, compress: bool = True) -> dict:
     """Encoded bits by section (keys SECTIONS); prelude, tag and CRC count as header. The sum
     is exactly 8 * len(encode(msg, key, hmac_bytes, compress))."""
-    kind, parts = _parts(msg, compress)
-    out = dict.fromkeys(SECTIONS, 0)
-    tag = 0 if _key(key) is None or kind == TYPE_FRAGMENT else hmac_bytes
-    out["header"] = 8 * (_PRELUDE.size + tag + _CRC.size)
-    for name, b in parts:
-        out[name] += 8 * len(b)
-    return out
+    return encode_sized(msg, key, hmac_bytes, compress)[1]
 
 
 def packet_kind(data: bytes) -> str:

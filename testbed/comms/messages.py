@@ -15,7 +15,8 @@ import numpy as np
 
 from testbed.types import Entity, Status
 
-FORMAT_VERSION = 2   # 2: the header carries the sender's position-fix shift
+FORMAT_VERSION = 3   # 2: the header carries the sender's position-fix shift; 3: a compact header
+                     # (stamp in ms, covariance in float16) and filtered mask and anchor sections
 FIX_SHIFT_WRAP_M = 65.536   # the header's fix shift travels modulo this (int16 millimetres)
 
 
@@ -52,9 +53,9 @@ class Header(_ArrayEq):
     (SharedScene.teammate_header). A receiver uses only its change between two headers, so it
     travels modulo 65.536 m.
 
-    On the wire: robot id u8, sequence u32, stamp float64, pose float32 x3, covariance as its
-    float32 upper triangle (6 values; the decoded matrix is symmetric), fix shift int16 x2 in
-    millimetres, wrapped."""
+    On the wire: robot id u8, sequence u32, stamp u32 in milliseconds, pose float32 x3,
+    covariance as its float16 upper triangle (6 values, saturating at +-65504; the decoded
+    matrix is symmetric), fix shift int16 x2 in millimetres, wrapped: 37 bytes."""
     robot_id: int
     seq: int
     stamp: float

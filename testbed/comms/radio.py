@@ -8,7 +8,7 @@ from collections import Counter
 import numpy as np
 
 from testbed.comms.channel import Channel
-from testbed.comms.codec import Inbox, encode, message_kind_bits
+from testbed.comms.codec import Inbox, encode_sized
 from testbed.comms.scheduler import Scheduler
 from testbed.config import Config
 
@@ -35,8 +35,7 @@ class Radio:
         return self.seq[robot]
 
     def post(self, robot: int, msg, events, key=None, tag=None) -> None:
-        packet = encode(msg, self.key, self.hmac_bytes, self.compress)
-        sections = message_kind_bits(msg, self.key, self.hmac_bytes, self.compress)
+        packet, sections = encode_sized(msg, self.key, self.hmac_bytes, self.compress)
         self.scheduler.enqueue(robot, packet, events, tag=(tag, sections, len(packet)), key=key)
 
     def step(self, step: int, positions: np.ndarray) -> list[tuple[int, int, object]]:

@@ -163,6 +163,7 @@ class SemanticTalker:
             mask[ij[:, 1], ij[:, 0]] = True      # rows are y, columns are x
         budget = self.cfg.perception.anchor_budget
         items = sorted(self.pending_anchors.items(), key=lambda kv: (-kv[1][1], kv[0]))[:budget]
+        items.sort()     # by voxel: the codec's filtered anchors code neighbours' cells as deltas
         anchors = None
         if items:
             pts = np.array([v[0] for _, v in items])
