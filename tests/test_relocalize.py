@@ -37,6 +37,22 @@ def test_references_keep_the_best_placed_anchor_per_voxel_and_stay_bounded():
     assert len(pts) == 2 and np.all(var <= 0.2)
 
 
+def test_among_equally_placed_references_the_most_confident_stays_whatever_the_order():
+    pts = np.array([[1.02, 1.02, 0.5], [1.12, 1.15, 0.5], [1.3, 1.02, 0.5]])   # two share a 0.2 m voxel
+    conf = np.array([0.4, 0.9, 0.6])
+    kept = []
+    for order in ([0, 1, 2], [2, 1, 0], [1, 0, 2]):
+        refs = ReferenceAnchors(0.2, 1000)
+        refs.add(pts[order], 0.01, conf[order])
+        kept.append(refs.points[np.argsort(refs.keys)])
+    assert all(np.array_equal(k, kept[0]) for k in kept)
+    assert any(np.allclose(p, pts[1]) for p in kept[0]) and not any(np.allclose(p, pts[0]) for p in kept[0])
+    later = ReferenceAnchors(0.2, 1000)        # across messages too
+    later.add(pts[:1], 0.01, conf[:1])
+    later.add(pts[1:2], 0.01, conf[1:2])
+    assert len(later) == 1 and np.allclose(later.points[0], pts[1])
+
+
 def test_anchors_placed_worse_than_any_fix_may_use_are_not_kept():
     cfg = SceneConfig()
     reloc = Relocalizer(cfg)
@@ -153,7 +169,7 @@ def test_own_anchors_become_references_only_when_asked(monkeypatch):
     from testbed.episode import Episode
 
     seen = []
-    monkeypatch.setattr(Relocalizer, "add_reference", lambda self, p, cov: seen.append(len(p)))
+    monkeypatch.setattr(Relocalizer, "add_reference", lambda self, p, cov, conf=None: seen.append(len(p)))
     for own in (False, True):
         seen.clear()
         cfg = config.load("small", overrides=["run.max_steps=2", f"scene.relocalize_own={str(own).lower()}"],

@@ -45,33 +45,39 @@ class PositionFix:
 
 
 class ReferenceAnchors:
-    """Per voxel, the anchor placed with the smallest position variance; at most max_voxels
-    (the worst placed are evicted first, ties by voxel key: deterministic)."""
+    """Per voxel, the anchor placed with the smallest position variance, then the most
+    confident (so the choice does not depend on the order a message lists its anchors in); at
+    most max_voxels (the worst placed are evicted first, ties by voxel key: deterministic)."""
 
     def __init__(self, voxel_m: float, max_voxels: int):
         self.voxel, self.max_voxels = float(voxel_m), int(max_voxels)
         self.keys = np.zeros(0, np.int64)
         self.points = np.zeros((0, 3))
         self.var = np.zeros(0)           # placement variance [m^2], worst direction
+        self.conf = np.zeros(0)
 
     def __len__(self) -> int:
         return len(self.keys)
 
-    def add(self, points: np.ndarray, var: float) -> None:
+    def add(self, points: np.ndarray, var: float, conf=None) -> None:
         points = np.asarray(points, dtype=np.float64).reshape(-1, 3)
-        points = points[np.isfinite(points).all(axis=1)]
+        conf = np.ones(len(points)) if conf is None else np.asarray(conf, dtype=np.float64).reshape(-1)
+        ok = np.isfinite(points).all(axis=1)
+        points, conf = points[ok], conf[ok]
         if len(points) == 0 or not np.isfinite(var):
             return
         keys = np.concatenate([self.keys, voxel_keys(points, self.voxel)])
         pts = np.concatenate([self.points, points])
         variances = np.concatenate([self.var, np.full(len(points), float(var))])
-        order = np.lexsort((variances, keys))          # by key, then the best placed first
-        keys, pts, variances = keys[order], pts[order], variances[order]
+        confs = np.concatenate([self.conf, conf])
+        order = np.lexsort((-confs, variances, keys))   # by key, the best placed, the most confident
+        keys, pts, variances, confs = keys[order], pts[order], variances[order], confs[order]
         first = np.r_[True, keys[1:] != keys[:-1]]
-        self.keys, self.points, self.var = keys[first], pts[first], variances[first]
+        self.keys, self.points, self.var, self.conf = keys[first], pts[first], variances[first], confs[first]
         if len(self.keys) > self.max_voxels:
             keep = np.sort(np.lexsort((self.keys, self.var))[: self.max_voxels])
-            self.keys, self.points, self.var = self.keys[keep], self.points[keep], self.var[keep]
+            self.keys, self.points, self.var, self.conf = (self.keys[keep], self.points[keep],
+                                                           self.var[keep], self.conf[keep])
 
     def better_than(self, var: float) -> tuple[np.ndarray, np.ndarray]:
         """References placed with a variance of at most var: points and variances."""
@@ -87,20 +93,20 @@ class Relocalizer:
         self.accepted = 0
         self._candidate: tuple[float, np.ndarray] | None = None   # (time, shift) to confirm
 
-    def add_reference(self, points: np.ndarray, cov) -> None:
+    def add_reference(self, points: np.ndarray, cov, conf=None) -> None:
         """A teammate's anchors as it sent them (its frame) and its position covariance
         then (its header: at or after their placement, so no smaller than theirs). Anchors
         placed worse than any fix may use (relocalize_ref_max_std_m) are not kept: most
         messages after the first minute are such, and the store stays small."""
         var = worst_std(np.asarray(cov, float)[:2, :2]) ** 2
         if var <= self.cfg.relocalize_ref_max_std_m ** 2:
-            self.refs.add(points, var)
+            self.refs.add(points, var, conf)
 
-    def add_own(self, points: np.ndarray, my_cov) -> None:
+    def add_own(self, points: np.ndarray, my_cov, conf=None) -> None:
         """My own anchors of this frame: references too with relocalize_own (loop closure on
         what I mapped while I was surer of my position)."""
         if self.cfg.relocalize_own:
-            self.add_reference(points, my_cov)
+            self.add_reference(points, my_cov, conf)
 
     def due(self, t: float, my_cov) -> bool:
         """Time for another try: the period has passed and I am uncertain enough to gain."""
