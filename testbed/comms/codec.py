@@ -395,10 +395,10 @@ def _unsplit_anchors(data: bytes, n: int, origin: np.ndarray, layout) -> bytes:
     raw = _inflate(data[1:], sum(sizes), sum(sizes))
     ends = np.cumsum(sizes)
     field = [_unplanes(raw[e - s:e], n, w) for e, s, w in zip(ends, sizes, (*qw, rw, rw, rw, cw))]
-    coarse = [np.cumsum(d) % np.uint64(1 << 8 * w) for d, w in zip(field[:3], qw)]   # wraps mod 2^64: fine
+    coarse = [np.cumsum(d) % np.uint64(1 << 8 * w) for d, w in zip(field[:3], qw)]   # 2^(8w) divides 2^64: wraps right
     rem = np.stack(field[3:6], axis=1).astype(np.int64)
     cq = field[6].astype(np.int64)
-    if n and (rem.max() >= k or cq.max() >= 1 << layout[2] or max(int(c.max()) for c in coarse) >= 2**40):
+    if n and (rem.max() >= k or cq.max() >= 1 << layout[2]):
         raise CodecError("anchor remainder or confidence out of range")
     v = (np.stack(coarse, axis=1).astype(np.int64) + origin // k) * k + rem
     off = v - origin
