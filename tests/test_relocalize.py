@@ -80,6 +80,31 @@ def test_a_fix_recovers_my_offset_from_well_placed_references():
     assert fix.R[0, 0] == pytest.approx(0.01 ** 2 + cfg.relocalize_sigma_m ** 2)
 
 
+def test_a_far_shift_needs_a_better_fit():
+    """Repeating structure fits a view well at a wrong offset: a registration that moves me
+    more than relocalize_far_shift_m must reach relocalize_far_fitness, a near one only
+    MIN_FITNESS (the rule is off by default: relocalize_far_fitness is MIN_FITNESS)."""
+    cfg = SceneConfig(relocalize_far_fitness=0.8)
+    truth = walls()
+    s = np.arange(0.55, 3.5, 0.1)                # a row of posts 0.6 m off a wall: seen by me, not in
+    unseen = np.concatenate([np.column_stack([5.6 + 0 * s, 5.0 + s, np.full_like(s, h)])   # the references
+                             for h in (0.2, 0.5, 0.8, 1.1)])
+    assert 0.6 < len(truth) / (len(truth) + len(unseen)) < cfg.relocalize_far_fitness
+
+    def fixed(offset) -> bool:
+        reloc = Relocalizer(cfg)
+        reloc.add_reference(truth, np.diag([0.01 ** 2, 0.01 ** 2, 1e-4]))
+        mine = np.concatenate([truth, unseen]) + np.r_[offset, 0.0]
+        args = (np.array([7.0, 7.0]) + offset, np.diag([0.5 ** 2, 0.5 ** 2]))
+        reloc.fix(10.0, mine, *args)
+        return reloc.fix(11.0, mine, *args) is not None
+
+    assert fixed(np.array([0.15, -0.1]))        # near: the partial overlap is enough
+    assert not fixed(np.array([0.4, -0.3]))     # far: the same fit is not
+    cfg = SceneConfig()
+    assert fixed(np.array([0.4, -0.3]))         # by default it is
+
+
 def test_a_registration_the_next_view_contradicts_is_not_a_fix():
     cfg = SceneConfig()
     reloc = Relocalizer(cfg)

@@ -12,7 +12,8 @@ variance), bounded in number. Relocalizer.fix registers my current anchors again
 references placed with a variance under `relocalize_ref_ratio` of mine and under
 `relocalize_ref_max_std_m` squared (shift only: the Manhattan heading already holds the
 heading, and a turn fitted to a small overlap is what throws far-away points off). An
-accepted registration is a candidate; when the next one, from a view at most
+accepted registration (one that moves me further than `relocalize_far_shift_m` must reach
+`relocalize_far_fitness`, off by default) is a candidate; when the next one, from a view at most
 `relocalize_confirm_s` later, agrees with it within `relocalize_agree_m`, their mean shift
 becomes a position measurement z = my position + the shift, with covariance the references'
 placement variance plus relocalize_sigma_m squared. Repeated fixes against the same
@@ -136,6 +137,8 @@ class Relocalizer:
                 or reg.rmse > c.align_max_rmse_m or reg.constraint < c.align_min_constraint):
             return None
         shift = reg.T[:2, 2].copy()
+        if np.hypot(*shift) > c.relocalize_far_shift_m and reg.fitness < c.relocalize_far_fitness:
+            return None
         _, idx = cKDTree(Q).query(P + np.r_[shift, 0.0])
         R = (float(np.mean(qvar[idx])) + c.relocalize_sigma_m ** 2) * np.eye(2)
         if float(shift @ np.linalg.solve(my_cov + R, shift)) > FIX_GATE_CHI2:
