@@ -183,14 +183,14 @@ def _section(plain: bytes, compress: bool, filtered=None) -> bytes:
     return _SECTION.pack(enc, len(data)) + data
 
 
-def _inflate(data, limit: int, exact: int | None = None) -> bytes:
-    """A zlib stream of at most limit bytes (exactly `exact` when given): no decompression bombs."""
+def _inflate(data, limit: int, exact: bool = False) -> bytes:
+    """A zlib stream of at most limit bytes (exactly limit with exact): no decompression bombs."""
     d = zlib.decompressobj()
     try:
         out = d.decompress(data, limit + 1)
     except zlib.error as e:
         raise CodecError(f"bad zlib stream: {e}") from None
-    if len(out) > limit or not d.eof or d.unused_data or d.unconsumed_tail or (exact is not None and len(out) != exact):
+    if len(out) > limit or not d.eof or d.unused_data or d.unconsumed_tail or (exact and len(out) != limit):
         raise CodecError("zlib section has the wrong size")
     return out
 
@@ -204,7 +204,7 @@ def _read_section(r: _Reader, expected: int, unfilter=None) -> bytes:
             raise CodecError(f"section holds {n} bytes, expected {expected}")
         return bytes(data)
     if enc == ZLIB and expected > 0:
-        return _inflate(data, expected, expected)
+        return _inflate(data, expected, exact=True)
     if enc == FILTERED and expected > 0 and unfilter is not None:
         out = unfilter(bytes(data))
         if len(out) != expected:
@@ -392,7 +392,7 @@ def _unsplit_anchors(data: bytes, n: int, origin: np.ndarray, layout) -> bytes:
     k = data[0]
     qw, rw, cw = _split_widths(layout, k)
     sizes = [n * w for w in (*qw, rw, rw, rw, cw)]
-    raw = _inflate(data[1:], sum(sizes), sum(sizes))
+    raw = _inflate(data[1:], sum(sizes), exact=True)
     ends = np.cumsum(sizes)
     field = [_unplanes(raw[e - s:e], n, w) for e, s, w in zip(ends, sizes, (*qw, rw, rw, rw, cw))]
     coarse = [np.cumsum(d) % np.uint64(1 << 8 * w) for d, w in zip(field[:3], qw)]   # 2^(8w) divides 2^64: wraps right
