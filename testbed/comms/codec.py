@@ -332,6 +332,12 @@ def anchor_layout(total_bits: int) -> tuple[int, int, int]:
     return xy, z, c
 
 
+def on_anchor_grid(points: np.ndarray, step_m: float) -> np.ndarray:
+    """Points as an anchor section with grid step step_m carries them: what receivers decode."""
+    step = _f32(step_m, "step_m")
+    return np.round(np.asarray(points, dtype=np.float64) / step) * step
+
+
 def _enc_anchors(a: Anchors, compress: bool) -> bytes:
     pts = np.asarray(a.points, dtype=np.float64)
     conf = np.asarray(a.conf, dtype=np.float64)

@@ -1,10 +1,10 @@
 """What each robot puts on the radio.
 
 SemanticTalker (the paper's method): object entities on E1 (new), E2 (moved), E3 (status);
-claims and statuses at once; the structural layer on E4: the bird's-eye edge mask of what the
-robot saw since its last structural update plus the anchors in voxels it never sent. E4's
-d(E_t, E_sent) is the fraction of the mask's cells that are set now and were never sent; it
-fires above comms.delta_e.
+claims and statuses at once; the structural layer on E4: the bird's-eye edge mask of the cells
+the robot saw that no one sent, plus the anchors in voxels no one sent. "Sent" counts its own
+updates, delivered or on the way, and what it heard from teammates. E4's d(E_t, E_sent) is the
+fraction of the mask's cells that are set now and were never sent; it fires above comms.delta_e.
 
 RawTalker (the baseline): the latest RGB-D frame every raw_period_steps, first in first out;
 statuses and claims wait in the same queue. No events, no priority.
@@ -22,7 +22,7 @@ import numpy as np
 from testbed.comms.events import EventTrigger
 from testbed.comms.messages import (Anchors, EdgeMask, Header, Heartbeat, RawPayload, SemanticUpdate,
                                     StatusChange)
-from testbed.comms.codec import anchor_layout
+from testbed.comms.codec import anchor_layout, on_anchor_grid
 from testbed.comms.keygrid import KeyGrid
 from testbed.comms.radio import Radio
 from testbed.sensors.camera_model import Intrinsics
@@ -73,7 +73,7 @@ class SemanticTalker:
         self.sent_cells = KeyGrid.covering((-m, -m), (w + m, h + m), self.cell)
         self.pending_anchors: dict[tuple[int, int, int], tuple] = {}
         self.sent_voxels = KeyGrid.covering((-m, -m, -dz), (w + m, h + m, cfg.world.wall_height + dz), p.anchor_voxel_m)
-        self.in_flight: dict[int, tuple[set, set]] = {}      # tag -> (cells, voxels)
+        self.in_flight: dict[int, tuple[set, dict]] = {}     # tag -> (cells, {voxel: (point, conf)})
         self._tag = 0
         self._seen_drops = 0
         self.last_post_t = -math.inf
@@ -84,18 +84,36 @@ class SemanticTalker:
     # ------------------------------------------------------------------ inputs
 
     def on_edges(self, cells_xy: np.ndarray) -> None:
-        self.pending_cells |= self.sent_cells.missing(np.floor(cells_xy / self.cell).astype(np.int64))
+        new = self.sent_cells.missing(np.floor(cells_xy / self.cell).astype(np.int64))
+        for cells, _ in self.in_flight.values():    # on the way already: not news
+            new -= cells
+        self.pending_cells |= new
 
     def on_anchors(self, points: np.ndarray, conf: np.ndarray) -> None:
+        # keyed as receivers will key them: a point rounded over a voxel's face is in the next one
+        points = on_anchor_grid(points, self.cfg.comms.anchor_step_m)
         vox = np.floor(points / self.cfg.perception.anchor_voxel_m).astype(np.int64)
-        sent = self.sent_voxels.contains(vox)
-        for k, p, c, was_sent in zip(map(tuple, vox), points, conf, sent):
-            if not was_sent and (k not in self.pending_anchors or c > self.pending_anchors[k][1]):
+        self._pend_anchors(zip(map(tuple, vox), points, conf), self.sent_voxels.contains(vox))
+
+    def _pend_anchors(self, items, sent) -> None:
+        """Anchors (voxel, point, confidence) become pending unless their voxel was sent or is
+        on the way; the most confident anchor of a voxel stays."""
+        flying = [voxels for _, voxels in self.in_flight.values()]
+        for (k, p, c), was_sent in zip(items, sent):
+            if was_sent or any(k in v for v in flying):
+                continue
+            if k not in self.pending_anchors or c > self.pending_anchors[k][1]:
                 self.pending_anchors[k] = (p, float(c))
 
     def heard(self, entities) -> None:
         """Entities learned from teammates count as known to the team: no echo."""
         self.trigger.mark_sent(self.last_post_t if self.last_post_t > -math.inf else 0.0, entities)
+
+    def heard_edges(self, cells_xy: np.ndarray) -> None:
+        """Edge cells a teammate already sent are known to the team: not news to send."""
+        keys = np.floor(cells_xy / self.cell).astype(np.int64)
+        self.sent_cells.add(keys)
+        self.pending_cells -= set(map(tuple, keys.tolist()))
 
     def heard_anchors(self, points: np.ndarray) -> None:
         """Voxels a teammate already sent are known to the team: not worth sending again."""
@@ -172,7 +190,7 @@ class SemanticTalker:
         # mask[r, c] is the cell centred at (ox + (c + 0.5) cell, oy + (r + 0.5) cell)
         msg = SemanticUpdate(header(a, self.radio, t), edges=EdgeMask(mask, self.cell, ox, oy, 0.0), anchors=anchors)
         self._tag += 1
-        self.in_flight[self._tag] = (cells, {k for k, _ in items})
+        self.in_flight[self._tag] = (cells, dict(items))
         self.radio.post(a.id, msg, "E4", key="E4", tag=self._tag)
         # cells outside this mask's window stay pending for a later update around them
         self.pending_cells -= cells
@@ -186,12 +204,14 @@ class SemanticTalker:
             cells, voxels = self.in_flight[tag]
             if tag in done:
                 self.sent_cells.add(cells)
-                self.sent_voxels.add(voxels)
+                self.sent_voxels.add(list(voxels))
                 del self.in_flight[tag]
         for r, (tag, _s, _n), why in self.radio.scheduler.drops_since(self._seen_drops):
             if r == self.agent.id and tag in self.in_flight:
-                cells, _ = self.in_flight.pop(tag)
+                cells, voxels = self.in_flight.pop(tag)
                 self.pending_cells |= self.sent_cells.missing(cells)
+                keys = list(voxels)
+                self._pend_anchors(((k, *voxels[k]) for k in keys), self.sent_voxels.contains(keys))
         self._seen_drops = self.radio.scheduler.drops
 
 

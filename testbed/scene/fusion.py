@@ -122,6 +122,7 @@ class Fusion:
             origin = self._xy(sender, (m.header.x, m.header.y))[0]
             if scene is not None:
                 scene.add_edges(cells)
+            self.talker.heard_edges(cells)
             near = np.hypot(*(cells - origin).T) < EDGE_FREE_RANGE_M
             if near.any():
                 grid.integrate_rays(origin, cells[near], np.ones(int(near.sum()), bool))
