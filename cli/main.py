@@ -175,7 +175,7 @@ def report(dirs, out):
 @cli.command()
 @click.option("--out", type=click.Path(), default="sweeps/paper", show_default=True)
 @click.option("--workers", type=click.IntRange(min=1), default=None, help="parallel runs")
-@click.option("--seeds", type=click.IntRange(min=1), default=None, help="seeds 0..N-1 (default 0, 1, 2)")
+@click.option("--seeds", type=click.IntRange(min=1), default=None, help="seeds 0..N-1 (default 0-4)")
 @click.option("--perception", type=click.Choice(["ideal", "realistic"]), default="ideal", show_default=True,
               help="ideal: true pose, as the paper's robots; realistic: estimated pose, noisy sensing")
 @click.option("--allow-other-code", is_flag=True, help="resume a folder whose finished runs other code made")

@@ -5,4 +5,4 @@ world: warehouse
 grid:
   robots: [4, 6]
   mode: [semantic, raw]
-seeds: [0, 1, 2]
+seeds: [0, 1, 2, 3, 4]
