@@ -6,6 +6,7 @@ import pytest
 from testbed.estimation.ekf import PoseEKF
 from testbed.scene.relocalize import ReferenceAnchors, Relocalizer
 from testbed.scene.settings import SceneConfig
+from testbed.scene.shared_scene import MIN_FITNESS
 
 
 def walls(corner=(5.0, 5.0), length=4.0, step=0.1, both=True) -> np.ndarray:
@@ -83,8 +84,8 @@ def test_a_fix_recovers_my_offset_from_well_placed_references():
 def test_a_far_shift_needs_a_better_fit():
     """Repeating structure fits a view well at a wrong offset: a registration that moves me
     more than relocalize_far_shift_m must reach relocalize_far_fitness, a near one only
-    MIN_FITNESS (the rule is off by default: relocalize_far_fitness is MIN_FITNESS)."""
-    cfg = SceneConfig(relocalize_far_fitness=0.8)
+    MIN_FITNESS (relocalize_far_fitness at MIN_FITNESS turns the rule off)."""
+    cfg = SceneConfig()
     truth = walls()
     s = np.arange(0.55, 3.5, 0.1)                # a row of posts 0.6 m off a wall: seen by me, not in
     unseen = np.concatenate([np.column_stack([5.6 + 0 * s, 5.0 + s, np.full_like(s, h)])   # the references
@@ -101,8 +102,8 @@ def test_a_far_shift_needs_a_better_fit():
 
     assert fixed(np.array([0.15, -0.1]))        # near: the partial overlap is enough
     assert not fixed(np.array([0.4, -0.3]))     # far: the same fit is not
-    cfg = SceneConfig()
-    assert fixed(np.array([0.4, -0.3]))         # by default it is
+    cfg = SceneConfig(relocalize_far_fitness=MIN_FITNESS)
+    assert fixed(np.array([0.4, -0.3]))         # with the rule off it is
 
 
 def test_a_registration_the_next_view_contradicts_is_not_a_fix():

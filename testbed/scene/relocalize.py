@@ -13,10 +13,11 @@ references placed with a variance under `relocalize_ref_ratio` of mine and under
 `relocalize_ref_max_std_m` squared (shift only: the Manhattan heading already holds the
 heading, and a turn fitted to a small overlap is what throws far-away points off). An
 accepted registration (one that moves me further than `relocalize_far_shift_m` must reach
-`relocalize_far_fitness`, off by default) is a candidate; when the next one, from a view at most
-`relocalize_confirm_s` later, agrees with it within `relocalize_agree_m`, their mean shift
-becomes a position measurement z = my position + the shift, with covariance the references'
-placement variance plus relocalize_sigma_m squared. Repeated fixes against the same
+`relocalize_far_fitness`, 0.8: repeating shelves fit a view well at a wrong offset) is a
+candidate; when the next one, from a view at most `relocalize_confirm_s` later, agrees with
+it within `relocalize_agree_m`, their mean shift becomes a position measurement z = my
+position + the shift, with covariance the references' placement variance plus
+relocalize_sigma_m squared. Repeated fixes against the same
 references share their error, and a teammate may have been fixed from me: the filter fuses z
 by covariance intersection (estimation/ekf.py: PoseEKF.update_position_ci), which stays
 consistent whatever those correlations are. A fixed robot's covariance stays above that of

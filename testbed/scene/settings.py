@@ -67,10 +67,10 @@ class SceneConfig(Section):
         0.3, gt=0, description="a registration that moves me further than this must fit better: "
         "repeating structure fits a view well at a wrong offset (docs/NOTES.md #6)")
     relocalize_far_fitness: float = Field(
-        0.6, ge=0, le=1, description="the fitness such a registration needs; 0.6, every registration's "
-        "minimum (MIN_FITNESS), leaves it off. 0.8 refused 4 of the 5 fixes that were 0.3 m or more "
-        "wrong and 9 of the 138 within 0.15 m, logged at 1x and 2x noise, but in missions one of five "
-        "2x runs then held a duplicate entity for 64 steps (docs/NOTES.md #6): not the default yet")
+        0.8, ge=0, le=1, description="the fitness such a registration needs (0.6, every registration's "
+        "minimum MIN_FITNESS, turns the rule off). At 2x noise, 10 seeds: fused anchors 0.111 against "
+        "0.127 m off, 4 against 7 missions with a fix 0.4 m or more wrong; at nominal noise the same "
+        "detection error over 10 seeds (docs/NOTES.md #6)")
     relocalize_min_std_m: float = Field(
         0.2, ge=0, description="try only when my position std (worst direction) is at least this "
         "(0.3 at 2x noise: fused anchors 0.228 against 0.189 m, 10 seeds; see docs/NOTES.md)")
