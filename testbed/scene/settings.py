@@ -69,7 +69,7 @@ class SceneConfig(Section):
     relocalize_far_fitness: float = Field(
         0.8, ge=0, le=1, description="the fitness such a registration needs (0.6, every registration's "
         "minimum MIN_FITNESS, turns the rule off). At 2x noise, 10 seeds: fused anchors 0.111 against "
-        "0.127 m off, 4 against 7 missions with a fix 0.4 m or more wrong; at nominal noise the same "
+        "0.127 m off, 4 against 8 missions with a fix over 0.4 m wrong; at nominal noise the same "
         "detection error over 10 seeds (docs/NOTES.md #6)")
     relocalize_min_std_m: float = Field(
         0.2, ge=0, description="try only when my position std (worst direction) is at least this "
