@@ -70,18 +70,22 @@ def _structural(radio):
     return [m for m in radio.posted if getattr(m, "edges", None) is not None]
 
 
+def _wall_scene(cfg):
+    """A semantic talker on a recording radio, 600 edge cells (over delta_e) and 20 anchors."""
+    agent = Agent(id=0, pose=(1.0, 1.0, 0.0), target=None, goal=None)
+    radio = RecordingRadio(cfg, False)
+    cell = cfg.perception.edge_cell_m
+    rows = np.arange(600)
+    wall = np.c_[0.3 + cell * (rows % 60 + 0.5), 0.3 + cell * (rows // 60 + 0.5)]
+    points = np.c_[0.2 + 0.3 * np.arange(20), np.full(20, 2.0), np.full(20, 0.5)]
+    return SemanticTalker(agent, radio, cfg), radio, wall, points
+
+
 def test_a_structural_update_on_the_way_is_not_sent_again():
     """What a robot sees again while its structural update waits to go out is not news: it
     used to become pending again and go out twice (a fifth of a mission's anchors). A
     superseded update's anchors and cells return to pending."""
-    cfg = load("small", overrides=["comms.heartbeat_s=100"])
-    agent = Agent(id=0, pose=(1.0, 1.0, 0.0), target=None, goal=None)
-    radio = RecordingRadio(cfg, False)
-    talker = SemanticTalker(agent, radio, cfg)
-    cell = cfg.perception.edge_cell_m
-    rows = np.arange(600)
-    wall = np.c_[0.3 + cell * (rows % 60 + 0.5), 0.3 + cell * (rows // 60 + 0.5)]   # 600 cells, over delta_e
-    points = np.c_[0.2 + 0.3 * np.arange(20), np.full(20, 2.0), np.full(20, 0.5)]
+    talker, radio, wall, points = _wall_scene(load("small", overrides=["comms.heartbeat_s=100"]))
     conf = np.linspace(0.2, 0.9, 20)
 
     def see():
@@ -114,13 +118,7 @@ def test_a_structural_update_on_the_way_is_not_sent_again():
 
 def test_edges_and_anchors_a_teammate_sent_are_not_news():
     cfg = load("small")
-    agent = Agent(id=0, pose=(1.0, 1.0, 0.0), target=None, goal=None)
-    radio = RecordingRadio(cfg, False)
-    talker = SemanticTalker(agent, radio, cfg)
-    cell = cfg.perception.edge_cell_m
-    rows = np.arange(600)
-    wall = np.c_[0.3 + cell * (rows % 60 + 0.5), 0.3 + cell * (rows // 60 + 0.5)]
-    points = np.c_[0.2 + 0.3 * np.arange(20), np.full(20, 2.0), np.full(20, 0.5)]
+    talker, radio, wall, points = _wall_scene(cfg)
     talker.heard_edges(wall[:550])
     talker.heard_anchors(on_anchor_grid(points[:15], cfg.comms.anchor_step_m))   # as decoded
     talker.on_edges(wall)

@@ -210,8 +210,8 @@ class SemanticTalker:
             if r == self.agent.id and tag in self.in_flight:
                 cells, voxels = self.in_flight.pop(tag)
                 self.pending_cells |= self.sent_cells.missing(cells)
-                keys = list(voxels)
-                self._pend_anchors(((k, *voxels[k]) for k in keys), self.sent_voxels.contains(keys))
+                self._pend_anchors(((k, p, c) for k, (p, c) in voxels.items()),
+                                   self.sent_voxels.contains(list(voxels)))
         self._seen_drops = self.radio.scheduler.drops
 
 

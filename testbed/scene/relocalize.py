@@ -104,11 +104,11 @@ class Relocalizer:
         if var <= self.cfg.relocalize_ref_max_std_m ** 2:
             self.refs.add(points, var, conf)
 
-    def add_own(self, points: np.ndarray, my_cov, conf=None) -> None:
+    def add_own(self, points: np.ndarray, my_cov) -> None:
         """My own anchors of this frame: references too with relocalize_own (loop closure on
         what I mapped while I was surer of my position)."""
         if self.cfg.relocalize_own:
-            self.add_reference(points, my_cov, conf)
+            self.add_reference(points, my_cov)
 
     def due(self, t: float, my_cov) -> bool:
         """Time for another try: the period has passed and I am uncertain enough to gain."""
