@@ -178,13 +178,15 @@ def report(dirs, out):
 @click.option("--seeds", type=click.IntRange(min=1), default=None, help="seeds 0..N-1 (default 0-4)")
 @click.option("--perception", type=click.Choice(["ideal", "realistic"]), default="ideal", show_default=True,
               help="ideal: true pose, as the paper's robots; realistic: estimated pose, noisy sensing")
+@click.option("--bounds", is_flag=True,
+              help="also run the oracle (perfect channel) and none (no radio) modes on the same seeds")
 @click.option("--allow-other-code", is_flag=True, help="resume a folder whose finished runs other code made")
-def reproduce(out, workers, seeds, perception, allow_other_code):
+def reproduce(out, workers, seeds, perception, bounds, allow_other_code):
     """Run the paper's comparison (warehouse, 4 and 6 robots, semantic vs raw) and report it."""
     from testbed.experiments.reproduce import reproduce as run_paper
 
     summary, page, table = run_paper(out, workers=workers, seeds=seeds, perception=perception,
-                                     allow_other_code=allow_other_code)
+                                     allow_other_code=allow_other_code, bounds=bounds)
     print_sweep(summary)
     click.echo(f"  report   {page}\n\n{table}")
 

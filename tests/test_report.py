@@ -68,6 +68,20 @@ def test_reproduce_runs_preset_and_prints_table(report, monkeypatch):
     assert table.splitlines()[0].split()[:3] == ["robots", "metric", "paper"] and "205.2" in table
 
 
+def test_reproduce_with_bounds_adds_oracle_and_none(report, monkeypatch):
+    from testbed.experiments import reproduce
+    from testbed.experiments import sweep as sw
+
+    out, _ = report
+    seen = []
+    real = sw.run_sweep
+    monkeypatch.setattr(sw, "run_sweep", lambda spec, *a, **k: seen.append(spec) or real(sw.parse_spec(SPEC), *a, **k))
+    reproduce.reproduce(out, progress=False, bounds=True, seeds=2)
+    spec = seen[0]
+    assert spec.grid["run.mode"] == ["semantic", "raw", "oracle", "none"] and spec.seeds == [0, 1]
+    assert spec.grid["run.robots"] == [4, 6] and spec.base["perception.mode"] == "ideal"
+
+
 def test_not_a_result_folder(tmp_path):
     with pytest.raises(ConfigError, match="neither a run folder"):
         html.load_rows([tmp_path])
@@ -114,7 +128,19 @@ def test_paper_table_medians_and_ratios():
     assert comm4["ours_ratio"] == pytest.approx(80, rel=1e-6) and comm4["paper_ratio"] == pytest.approx(205.2 / 5.4)
     assert comm4["seeds"] == 3
     text = F.paper_table_text(_rows())
-    assert "858.6" in text and "80.00x" in text
+    assert "858.6" in text and "80.00x" in text and "oracle" not in text  # bounds not run: no columns
+
+
+def test_paper_table_shows_the_bounds_where_they_were_run():
+    rows = _rows() + [{"status": "ok", "mode": "none", "robots": n, "seed": s, "world": "warehouse",
+                       "noise.scale": 1.0, "comm_bits": 0, "steps": 900 + s, "distance_m": 5000.0,
+                       "targets_delivered": 12, "targets_total": 12} for n in (4, 6) for s in range(3)]
+    table = F.paper_table(rows)
+    steps6 = next(r for r in table if r["robots"] == 6 and r["metric"].startswith("completion"))
+    assert steps6["ours_none"] == 901 and steps6["ours_oracle"] is None and steps6["seeds"] == 3
+    header = F.paper_table_text(rows).splitlines()[0]
+    assert "ours none" in header and "ours oracle" not in header
+    assert "ours none" in html.paper_section(rows)
 
 
 def test_sensitivity_and_bars_from_rows():

@@ -306,15 +306,19 @@ def sensitivity(rows: list[dict], key: str):
 
 # ---------------------------------------------------------------- the paper's numbers
 
+BOUND_MODES = ("oracle", "none")   # the best and the worst any communication can do
+
+
 def paper_table(rows: list[dict]) -> list[dict]:
-    """Our medians over seeds beside the paper's headline numbers, with raw/semantic ratios."""
+    """Our medians over seeds beside the paper's headline numbers, with raw/semantic ratios;
+    also the oracle and none medians (None where those modes were not run)."""
     rows, _ = baseline(ok(rows), {"robots"})
     if any(r.get("world") == "warehouse" for r in rows):
         rows = [r for r in rows if r.get("world") == "warehouse"]  # the paper's scene
     out = []
     for n, paper in PAPER.items():
         for i, (metric, label, scale) in enumerate(BAR_METRICS):
-            ours = {m: values(rows, metric, scale, mode=m, robots=n) for m in ("raw", "semantic")}
+            ours = {m: values(rows, metric, scale, mode=m, robots=n) for m in ("raw", "semantic") + BOUND_MODES}
             med = {m: statistics.median(v) if v else None for m, v in ours.items()}
             out.append({
                 "robots": n, "metric": label,
@@ -322,7 +326,8 @@ def paper_table(rows: list[dict]) -> list[dict]:
                 "paper_ratio": paper["raw"][i] / paper["semantic"][i],
                 "ours_raw": med["raw"], "ours_semantic": med["semantic"],
                 "ours_ratio": med["raw"] / med["semantic"] if med["raw"] is not None and med["semantic"] else None,
-                "seeds": min(len(v) for v in ours.values()),
+                **{f"ours_{m}": med[m] for m in BOUND_MODES},
+                "seeds": min(len(ours[m]) for m in ("raw", "semantic")),
             })
     return out
 
@@ -331,6 +336,13 @@ PAPER_COLUMNS = [("robots", "robots"), ("metric", "metric"), ("paper_raw", "pape
                  ("paper_semantic", "paper semantic"), ("paper_ratio", "paper raw/sem"),
                  ("ours_raw", "ours raw"), ("ours_semantic", "ours semantic"),
                  ("ours_ratio", "ours raw/sem"), ("seeds", "seeds")]
+
+
+def paper_columns(table: list[dict]) -> list[tuple[str, str]]:
+    """PAPER_COLUMNS, with ours oracle and ours none before the seeds where they were run."""
+    bounds = [(f"ours_{m}", f"ours {m}") for m in BOUND_MODES
+              if any(r.get(f"ours_{m}") is not None for r in table)]
+    return PAPER_COLUMNS[:-1] + bounds + PAPER_COLUMNS[-1:]
 
 
 def fmt(v: Any, key: str = "") -> str:
@@ -344,7 +356,8 @@ def fmt(v: Any, key: str = "") -> str:
 
 
 def paper_table_text(rows: list[dict]) -> str:
-    table = [[head for _, head in PAPER_COLUMNS]] + [[fmt(r[k], k) for k, _ in PAPER_COLUMNS]
-                                                      for r in paper_table(rows)]
-    widths = [max(len(line[i]) for line in table) for i in range(len(PAPER_COLUMNS))]
+    rows = paper_table(rows)
+    columns = paper_columns(rows)
+    table = [[head for _, head in columns]] + [[fmt(r[k], k) for k, _ in columns] for r in rows]
+    widths = [max(len(line[i]) for line in table) for i in range(len(columns))]
     return "\n".join("  ".join(c.ljust(w) for c, w in zip(line, widths)).rstrip() for line in table)

@@ -148,8 +148,10 @@ def quality_table(rows: list[dict]) -> str | None:
 
 
 def paper_section(rows: list[dict]) -> str:
-    body = [[F.fmt(r[k], k) for k, _ in F.PAPER_COLUMNS] for r in F.paper_table(rows)]
-    return _table([h for _, h in F.PAPER_COLUMNS], body)
+    table = F.paper_table(rows)
+    columns = F.paper_columns(table)
+    body = [[F.fmt(r[k], k) for k, _ in columns] for r in table]
+    return _table([h for _, h in columns], body)
 
 
 def _snapshot_step(p: Path) -> tuple[int, str]:
