@@ -159,8 +159,9 @@ class Carry:
 class Episode:
     def __init__(self, cfg: Config, progress=None, stream_dir=None):
         """progress(step, delivered, targets) is called after every step. stream_dir: a folder
-        to stream the trace and the entity log to (trace.parquet, entities.parquet) as the
-        episode goes instead of holding them in memory; their write() there finishes them."""
+        to stream the trace, the entity log and the packet log to (trace.parquet,
+        entities.parquet, packets.parquet) as the episode goes instead of holding them in
+        memory; their write() there finishes them."""
         self.cfg = cfg
         self.progress = progress
         n = cfg.run.robots
@@ -175,6 +176,7 @@ class Episode:
         self.target_ids = np.array(self.world.target_ids)
         self.robot_ids = np.array([rb.body for rb in self.robots])
         self.detector = self._make_detector()
+        self.stream_dir = None if stream_dir is None else Path(stream_dir)
         self._make_radio()
         self.sensing = self._make_sensing()
         # the ring sees boxes on the floor too (carried and parked ones collide with nothing):
@@ -262,7 +264,8 @@ class Episode:
 
         cfg = self.cfg
         raw = cfg.run.mode == "raw"
-        self.radio = Radio(cfg, len(self.agents), self.seeds.channel, fifo=raw)
+        self.radio = Radio(cfg, len(self.agents), self.seeds.channel, fifo=raw,
+                           log_path=self.stream_dir / "packets.parquet" if self.stream_dir else None)
         p = cfg.perception
         self.anchors = SparseAnchors(p.anchor_voxel_m, p.anchor_budget, max_range=cfg.sensors.camera.max_range_m)
         self.talkers, self.fusions = [], []
@@ -360,7 +363,8 @@ class Episode:
         self.world.close()
         return EpisodeResult(metrics, self.trace, self.layout,
                              [pth.array() for pth in true_paths], [pth.array() for pth in est_paths],
-                             extras={"entities": self.entity_log, "snapshots": self.snapshots.items})
+                             extras={"entities": self.entity_log, "snapshots": self.snapshots.items,
+                                     "packets": self.radio.log if self.radio else None})
 
     def _log_scene(self, step: int) -> None:
         """Scoring: every robot's object table (entities.parquet); scene snapshots when due."""
@@ -592,6 +596,7 @@ class Episode:
             "comm_bits": self._comm_bits(),
             "comm_bits_by_kind": self.radio.bits_by_section() if self.radio else {},
             "packets_rejected": self.radio.rejected() if self.radio else {},
+            **(self.radio.log.metrics() if self.radio else {}),
             "discovery_step": discovered_step, "delivery_step": delivered_step,
             "discovery_to_delivery_steps": float(np.median(lat)) if lat else None,
             "explored_fraction": float(np.mean([a.know.grid.explored_fraction() for a in self.agents])),

@@ -33,6 +33,10 @@ def run_to_dir(cfg: Config, out: Path, progress=None, plot: bool = True) -> dict
     result = Episode(cfg, progress=progress, stream_dir=out).run()   # trace and entity log streamed
     result.trace.write(out / "trace.parquet")   # their last rows, and the files renamed into place
     result.extras["entities"].write(out / "entities.parquet")
+    if result.extras["packets"] is not None:   # semantic and raw modes: every packet
+        result.extras["packets"].write(out / "packets.parquet")
+    else:                                      # no radio: a file from an earlier run would mislead
+        (out / "packets.parquet").unlink(missing_ok=True)
     if plot:
         from testbed.report.plots import trajectory_plot
         from testbed.report.scene_plot import draw_snapshots

@@ -1,6 +1,6 @@
 """The team's radio for one episode: encode, queue under the shared budget, put on the
 lossy channel, verify and decode at each receiver. It counts the bits that really crossed
-the channel, by message section, and keeps the latest packet records (the channel bounds them)."""
+the channel, by message section, and logs every packet and every drop (comms/packet_log.py)."""
 from __future__ import annotations
 
 from collections import Counter
@@ -8,13 +8,16 @@ from collections import Counter
 import numpy as np
 
 from testbed.comms.channel import Channel
-from testbed.comms.codec import Inbox, encode_sized
+from testbed.comms.codec import Inbox, encode_sized, packet_kind
+from testbed.comms.packet_log import PacketLog, Posted
 from testbed.comms.scheduler import Scheduler
 from testbed.config import Config
 
 
 class Radio:
-    def __init__(self, cfg: Config, n_robots: int, rng: np.random.Generator, fifo: bool):
+    def __init__(self, cfg: Config, n_robots: int, rng: np.random.Generator, fifo: bool,
+                 log_path=None):
+        """log_path: where to stream packets.parquet to (None: the log stays in memory)."""
         self.cfg = cfg
         cc = cfg.comms
         self.key = cc.hmac_key.encode() if cc.hmac_key else None
@@ -29,6 +32,10 @@ class Radio:
         self.bits_queued = Counter()     # by section, of what was handed to the scheduler
         self.bits_sent = 0               # bits that crossed the channel
         self.bits_by_kind = Counter()    # bits of fully sent messages, by section (header, edges, ...)
+        self.log = PacketLog(log_path)
+        self.now = 1                     # the step being played (episodes count from 1): what
+                                         # is posted now is scheduled first by step(self.now)
+        self._seen_drops = 0
 
     def next_seq(self, robot: int) -> int:
         self.seq[robot] += 1
@@ -36,15 +43,22 @@ class Radio:
 
     def post(self, robot: int, msg, events, key=None, tag=None) -> None:
         packet, sections = encode_sized(msg, self.key, self.hmac_bytes, self.compress)
-        self.scheduler.enqueue(robot, packet, events, tag=(tag, sections, len(packet)), key=key)
+        posted = Posted(tag, sections, len(packet), packet_kind(packet), self.now)
+        self.scheduler.enqueue(robot, packet, events, tag=posted, key=key)
 
     def step(self, step: int, positions: np.ndarray) -> list[tuple[int, int, object]]:
         """Send what fits this step; returns (receiver, sender, message) delivered now."""
-        for robot, packet in self.scheduler.schedule(step):
-            self.channel.send(step, robot, packet, positions)
+        sched = self.scheduler
+        for robot, posted, why in sched.drops_since(self._seen_drops):
+            self.log.drop(step, robot, posted, why)
+        self._seen_drops = sched.drops
+        for (robot, packet), posted in zip(sched.schedule(step), sched.sent_tags):
+            self.log.sent(posted, self.channel.send(step, robot, packet, positions))
             self.bits_sent += 8 * len(packet)
-        for robot, (tag, sections, nbytes) in self.scheduler.completed:
-            for k, v in sections.items():
+        self.log.end_step()
+        self.now = step + 1
+        for robot, posted in sched.completed:
+            for k, v in posted.sections.items():
                 self.bits_by_kind[k] += v
         out = []
         for receiver, sender, data in self.channel.deliver(step):
@@ -54,7 +68,7 @@ class Radio:
         return out
 
     def completed_tags(self) -> list[tuple[int, object]]:
-        return [(r, tag) for r, (tag, _s, _n) in self.scheduler.completed]
+        return [(r, posted.tag) for r, posted in self.scheduler.completed]
 
     def bits_by_section(self) -> dict:
         """Sent bits by section; 'partial' is what went out of messages still being fragmented."""

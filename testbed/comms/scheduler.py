@@ -94,6 +94,7 @@ class Scheduler:
         self._q = [[deque() for _ in range(n_classes)] for _ in range(n_robots)]
         self._msg_id = [0] * n_robots
         self.completed: list[tuple[int, object]] = []       # (robot, tag) fully sent last step
+        self.sent_tags: list[object] = []                   # the tag of each packet sent last step
         self.dropped: deque[tuple[int, object, str]] = deque(maxlen=DROP_LOG)   # (robot, tag, why), latest
         self.drops = 0                                      # every drop so far
         self.stats: Counter = Counter()
@@ -170,7 +171,7 @@ class Scheduler:
         """The packets sent this step, (robot, bytes), their bits summing to at most B_max."""
         budget = self.bmax_bits
         out: list[tuple[int, bytes]] = []
-        self.completed = []
+        self.completed, self.sent_tags = [], []
         start = step % self.n_robots if self.n_robots else 0
         order = list(range(start, self.n_robots)) + list(range(start))
         for c in range(len(self._q[0]) if self._q else 0):
@@ -185,6 +186,7 @@ class Scheduler:
                         continue            # head blocked: this robot's class waits a step
                     budget -= 8 * len(pkt)
                     out.append((r, pkt))
+                    self.sent_tags.append(item.tag)
                     item.next += 1
                     if item.next == len(item.packets):
                         queue.popleft()

@@ -206,9 +206,9 @@ class SemanticTalker:
                 self.sent_cells.add(cells)
                 self.sent_voxels.add(list(voxels))
                 del self.in_flight[tag]
-        for r, (tag, _s, _n), why in self.radio.scheduler.drops_since(self._seen_drops):
-            if r == self.agent.id and tag in self.in_flight:
-                cells, voxels = self.in_flight.pop(tag)
+        for r, posted, why in self.radio.scheduler.drops_since(self._seen_drops):
+            if r == self.agent.id and posted.tag in self.in_flight:
+                cells, voxels = self.in_flight.pop(posted.tag)
                 self.pending_cells |= self.sent_cells.missing(cells)
                 self._pend_anchors(((k, p, c) for k, (p, c) in voxels.items()),
                                    self.sent_voxels.contains(list(voxels)))
