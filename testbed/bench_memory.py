@@ -49,7 +49,7 @@ BYTES = {"scene_anchor_bytes": 1, "scene_reference_anchors": 40,
          "icp_map_voxels": 180, "icp_map_points": 48,
          "channel_records": 577, "entity_log_metric_rows": 9, "trace_rows_in_memory": 320,
          "entity_log_rows_in_memory": 120, "detection_score_samples": 60, "snapshot_bytes": 1,
-         "talker_sent_outside": 150}
+         "talker_sent_outside": 150, "packet_log_rows_in_memory": 100}
 
 
 def malloc_trim() -> bool:
@@ -200,7 +200,8 @@ def _radio_sizes(ep) -> dict:
         return {}
     s, ch = ep.radio.scheduler, ep.radio.channel
     out = {"scheduler_queued": int(s.queued()), "scheduler_dropped": len(s.dropped),
-           "channel_pending": int(ch.pending()), "channel_records": len(ch.records)}
+           "channel_pending": int(ch.pending()), "channel_records": len(ch.records),
+           "packet_log_rows_in_memory": int(ep.radio.log.rows.buffered)}
     out["reassembly_pending"] = sum(len(ib.fragments._pending) for ib in ep.radio.inboxes)
     return out
 
@@ -255,7 +256,7 @@ GROUPS = {   # structure -> group, for the verdict
     # linear by design, a few bytes a row: what the run writes (rows held until the next row
     # group) or scores over at the end (trace-check columns, snapshots drawn after)
     "output": ("trace_rows", "trace_rows_in_memory", "entity_log_rows_in_memory", "entity_log_metric_rows",
-               "detection_score_samples", "snapshots", "snapshot_bytes"),
+               "packet_log_rows_in_memory", "detection_score_samples", "snapshots", "snapshot_bytes"),
 }
 
 
@@ -386,7 +387,11 @@ def run_memory_bench(world: str = "warehouse", robots: int = 6, mode: str = "sem
                 tracemalloc.stop()
         result.trace.write(Path(scratch) / "trace.parquet")
         result.extras["entities"].write(Path(scratch) / "entities.parquet")
-        file_bytes = {name: (Path(scratch) / name).stat().st_size for name in ("trace.parquet", "entities.parquet")}
+        names = ["trace.parquet", "entities.parquet"]
+        if result.extras["packets"] is not None:
+            result.extras["packets"].write(Path(scratch) / "packets.parquet")
+            names.append("packets.parquet")
+        file_bytes = {name: (Path(scratch) / name).stat().st_size for name in names}
     icp_bytes = measure_icp_bytes_per_point(ep) if trim else None
     per_element = {"icp_map_points": icp_bytes, "icp_map_voxels": 0} if icp_bytes else None
     samples = sampler.samples

@@ -45,11 +45,12 @@ def test_bench_memory_table_and_json(tmp_path):
     assert end["trace_rows"] == 2 * 30 and base["trace_rows"] == 2 * 10
     assert len(end["scene_anchors"]) == 2 and len(end["objects"]) == 2      # per robot
     for key in ("scheduler_dropped", "channel_records", "talker_sent_cells", "talker_sent_outside",
-                "entity_log_rows_in_memory", "snapshot_bytes"):
+                "entity_log_rows_in_memory", "packet_log_rows_in_memory", "snapshot_bytes"):
         assert key in end
     assert res["icp_bytes_per_point_measured"] is None            # ideal perception: no KISS-ICP
     assert res["second_half_from_step"] == 20 and "unaccounted_second_half_mib" in res
     assert res["file_bytes"]["trace.parquet"] > 0 and res["file_bytes"]["entities.parquet"] > 0
+    assert res["file_bytes"]["packets.parquet"] > 0
 
 
 def test_bench_memory_rejects_a_late_baseline():
