@@ -82,6 +82,21 @@ def test_reproduce_with_bounds_adds_oracle_and_none(report, monkeypatch):
     assert spec.grid["run.robots"] == [4, 6] and spec.base["perception.mode"] == "ideal"
 
 
+def test_channel_table_counts_a_logged_run_without_drops_as_zero():
+    base = {"status": "ok", "world": "warehouse", "robots": 6, "seed": 0}
+    rows = [{**base, "mode": "raw", "comm_latency_steps.raw": 7.0, "comm_dropped.tail-drop": 140},
+            {**base, "mode": "raw", "seed": 1, "comm_latency_steps.raw": 9.0, "comm_dropped.tail-drop": None},
+            {**base, "mode": "semantic", "comm_latency_steps.semantic": 0.0},
+            {**base, "mode": "raw", "seed": 2, "comm_dropped.tail-drop": 500},   # older code: no packet log
+            {**base, "mode": "oracle"}]
+    text = html.channel_table(rows)
+    assert "latency, raw [steps]" in text and "dropped at queue: tail-drop" in text
+    assert "<td>8 [7–9]</td><td>—</td><td>70 [0–140]</td>" in text        # raw: two logged runs
+    assert "<td>—</td><td>0 [0–0]</td><td>0 [0–0]</td>" in text           # semantic: no drops
+    assert "500" not in text and "oracle" not in text
+    assert html.channel_table([{**base, "mode": "oracle"}]) is None
+
+
 def test_not_a_result_folder(tmp_path):
     with pytest.raises(ConfigError, match="neither a run folder"):
         html.load_rows([tmp_path])

@@ -147,6 +147,27 @@ def quality_table(rows: list[dict]) -> str | None:
     return _table(keys + [h for _, h in shown], body)
 
 
+# the channel as each run saw it (packets.parquet summed up in metrics.json): column prefix,
+# header, and what a run that logged its packets (has latencies) but no such entry counts as
+CHANNEL_METRICS = [("comm_latency_steps.", "latency, {} [steps]", None), ("comm_dropped.", "dropped at queue: {}", 0),
+                   ("comm_lost.", "lost on air: {}", 0)]
+
+
+def channel_table(rows: list[dict]) -> str | None:
+    """Latency by message kind, drops at the queue and losses on the channel per configuration,
+    median [min-max] over the finished runs; None when no run logged its packets."""
+    logged = [r for r in F.ok(rows) if any(k.startswith("comm_latency_steps.") and F.num(v) for k, v in r.items())]
+    columns = [(key, head.format(key[len(prefix):]), default) for prefix, head, default in CHANNEL_METRICS
+               for key in sorted({k for r in logged for k, v in r.items() if k.startswith(prefix) and F.num(v)})]
+    if not columns:
+        return None
+    keys, groups = _configurations(logged)
+    body = [[*_named(key), *(_spread([r[k] if F.num(r.get(k)) else default for r in rs
+                                      if F.num(r.get(k)) or default is not None]) for k, _, default in columns)]
+            for key, rs in groups]
+    return _table(keys + [h for _, h, _ in columns], body)
+
+
 def paper_section(rows: list[dict]) -> str:
     table = F.paper_table(rows)
     columns = F.paper_columns(table)
@@ -208,6 +229,12 @@ def build(dirs: list[str | Path], out: str | Path) -> Path:
         parts.append("<h2>Localization and scene quality</h2><p class=note>Scored against ground truth "
                      "at the end of each run (the object error and the duplicates over the whole run); "
                      "median [min–max] over seeds.</p>" + quality)
+    channel = channel_table(rows)
+    if channel:
+        parts.append("<h2>Channel</h2><p class=note>From each run's packets.parquet: steps from queueing a "
+                     "message to its arrival (median over the copies delivered), messages the scheduler "
+                     "dropped before sending, packet copies lost on the air; median [min–max] over seeds.</p>"
+                     + channel)
     parts.append("<h2>Beside the paper</h2><p class=note>Paper: Xue et al., headline numbers (warehouse). "
                  "Ours: median over seeds; ratio = raw / semantic.</p>" + paper_section(rows))
     figure("bars", "Communication, completion and distance", F.bars(good),
