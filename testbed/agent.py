@@ -15,7 +15,7 @@ from testbed.coordination.controller import pure_pursuit, wrap
 from testbed.coordination.grid import OccupancyGrid
 from testbed.perception.detection import Detection
 from testbed.perception.mapping import ColumnRays
-from testbed.scene.objects import ObjectTable, worst_std
+from testbed.scene.objects import ObjectTable
 from testbed.sensors.proximity import ANGLES as RING_ANGLES
 from testbed.types import Status
 
@@ -142,14 +142,10 @@ class Agent:
         limit = self.cfg.scene.sighting_max_heading_spread_m
         sd_yaw = math.sqrt(max(float(self.cov[2, 2]), 0.0))
         x, y, _ = self.pose
-        with_pose = self.cfg.scene.sighting_sigma_with_pose
-        pos_std = worst_std(self.cov[:2, :2]) if with_pose else 0.0
         for det in detections:
-            swing = math.hypot(det.xyz[0] - x, det.xyz[1] - y) * sd_yaw
-            if swing > limit:
+            if math.hypot(det.xyz[0] - x, det.xyz[1] - y) * sd_yaw > limit:
                 continue   # placed by a heading the filter doubts: a correction may soon move it
-            sigma = math.sqrt(det.sigma ** 2 + pos_std ** 2 + swing ** 2) if with_pose else det.sigma
-            e, new = self.know.objects.observe(det.label, det.xyz, sigma, t)
+            e, new = self.know.objects.observe(det.label, det.xyz, det.sigma, t)
             self.touched.add(e.id)
             if new:
                 self.events.append(f"discover:{e.id}")

@@ -26,11 +26,6 @@ class SceneConfig(Section):
     sighting_max_heading_spread_m: float = Field(
         0.5, gt=0, description="an own detection is not fused (nor any box judged absent) when its "
         "range times the heading std exceeds this [m]: how far a heading correction could move it")
-    sighting_sigma_with_pose: bool = Field(
-        False, description="an own detection's sigma, with which it is fused into its entity and "
-        "which its entity carries to teammates, adds the robot's position std (worst direction) and "
-        "range times heading std to the detector's own: sightings made while the robot was surer of "
-        "where it was weigh more. Off: the detector's sigma alone")
     edge_cell_m: float = Field(0.05, gt=0, description="cell of the shared BEV edge layer")
     align_min_overlap: int = Field(40, ge=3, description="matched anchors needed to accept a frame correction")
     align_max_rmse_m: float = Field(0.08, gt=0, description="max point-to-plane RMSE of an accepted registration")
