@@ -83,3 +83,20 @@ def test_a_run_folder_has_its_packets_where_there_is_a_radio(tmp_path, mode):
     assert sum(r["bits"] for r in rows if r["receiver"] == 0) + sum(
         r["bits"] for r in rows if r["receiver"] == 1) == m["comm_bits"]   # two robots: one copy each
     assert set(m["comm_latency_steps"]) <= {"semantic", "claim", "status", "heartbeat"}
+
+
+def test_the_report_draws_the_channel_load_of_runs_with_packets(tmp_path):
+    from testbed.report import figures as F
+    from testbed.report import html
+
+    for mode, robots in (("semantic", 2), ("raw", 3)):
+        cfg = config.load("small", overrides=["run.max_steps=6", "perception.mode=ideal"], mode=mode, robots=robots)
+        run_to_dir(cfg, tmp_path / mode, plot=False)
+    steps, bits = F._air_bits(tmp_path / "raw")
+    rows = pq.read_table(tmp_path / "raw" / "packets.parquet").to_pylist()
+    assert 2 * bits.sum() == sum(r["bits"] for r in rows if r["receiver"] >= 0)   # three robots: two rows a packet
+    assert len(steps) == len(bits) == max(r["step"] for r in rows)
+    page = html.build([tmp_path / "semantic", tmp_path / "raw"], tmp_path / "report")
+    text = page.read_text()
+    assert "Channel load" in text and (page.parent / "channel_load.png").stat().st_size > 1000
+    assert "<h2>Channel</h2>" in text

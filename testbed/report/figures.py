@@ -265,6 +265,54 @@ def progress_curves(rows: list[dict]):
     return fig
 
 
+def _air_bits(run_dir: Path) -> tuple[np.ndarray, np.ndarray]:
+    """Steps 1..last and the bits on the air in each (every packet once, not per receiver)."""
+    import pyarrow.parquet as pq
+
+    t = pq.read_table(run_dir / "packets.parquet", columns=["step", "receiver", "pid", "bits"])
+    step, receiver, pid, bits = (t.column(c).to_numpy() for c in ("step", "receiver", "pid", "bits"))
+    _, first = np.unique(np.where(receiver >= 0, pid, -1), return_index=True)
+    first = first[receiver[first] >= 0]
+    last = int(step.max()) if len(step) else 0
+    per_step = np.bincount(step[first], weights=bits[first], minlength=last + 1)[1:]
+    return np.arange(1, last + 1), per_step
+
+
+def channel_load(rows: list[dict]):
+    """Bits on the air per step, median over seeds, per mode and team size (log axis), with
+    the channel's capacity B_max: raw streams fill it, semantic updates come in bursts."""
+    rows, notes = baseline([r for r in ok(rows) if r.get("run_dir")
+                            and (Path(r["run_dir"]) / "packets.parquet").is_file()], {"robots"})
+    teams = sorted({r["robots"] for r in rows})
+    if not teams:
+        return None
+    fig, axes = plt.subplots(1, len(teams), figsize=(max(4.5 * len(teams), 7), 3.6),
+                             squeeze=False, sharey=True)
+    for ax, n in zip(axes[0], teams):
+        team = [r for r in rows if r["robots"] == n]
+        for mode in modes_in(team):
+            loads = [_air_bits(Path(r["run_dir"]))[1] for r in team if r["mode"] == mode]
+            length = max(len(x) for x in loads)
+            if not length:
+                continue
+            median = np.median([np.pad(x, (0, length - len(x))) for x in loads], axis=0)
+            end = int(np.flatnonzero(median)[-1]) + 1 if median.any() else 0   # until most runs ended
+            # a step with nothing on the air is drawn at 1 bit (the log axis has no 0)
+            ax.plot(np.arange(1, end + 1), np.maximum(median[:end], 1.0), color=MODE_COLOURS.get(mode, "k"), lw=0.9)
+        caps = {r.get("channel.bmax_bits") for r in team}
+        if len(caps) == 1 and num(next(iter(caps))):
+            ax.axhline(next(iter(caps)), color="k", lw=0.8, ls=":", label="B_max")
+        ax.set_yscale("log")
+        ax.set_title(f"{n} robots", fontsize=9)
+        ax.set_xlabel("step")
+        ax.grid(alpha=0.3)
+    axes[0][0].set_ylabel("bits on the air per step")
+    _legend(fig, modes_in(rows))
+    _title(fig, "channel load, median over seeds (dotted: B_max)", notes)
+    fig.tight_layout(rect=(0, 0.07, 1, 0.92))
+    return fig
+
+
 def sensitivity_keys(rows: list[dict]) -> list[str]:
     varied = params(ok(rows))
     return [k for k in SENSITIVITY_KEYS if k in varied]

@@ -244,6 +244,9 @@ def build(dirs: list[str | Path], out: str | Path) -> Path:
            "True robot paths on the same seed (same world) for each mode; squares are targets, green the depot.")
     figure("progress", "Discovered and delivered over time", F.progress_curves(good),
            "Cumulative targets discovered (dashed) and delivered (solid), median over seeds.")
+    figure("channel_load", "Channel load", F.channel_load(good),
+           "Bits on the air in each step (every packet counted once), median over seeds, from each run's "
+           "packets.parquet; dotted: the channel's capacity B_max.")
     for key in F.sensitivity_keys(rows):
         figure(f"sensitivity_{key}", f"Sensitivity: {F.SENSITIVITY_KEYS[key]}", F.sensitivity(good, key),
                "Mean over seeds with its 95% Student-t confidence interval.")
