@@ -232,16 +232,40 @@ def _pad(a: np.ndarray, n: int) -> np.ndarray:
     return np.concatenate([a, np.full(n - len(a), a[-1] if len(a) else 0)])
 
 
-def progress_curves(rows: list[dict]):
-    """Cumulative discovered (dashed) and delivered (solid) targets over time, median over seeds."""
+def _team_panels(rows: list[dict], filename: str):
+    """The finished runs that have run_dir/filename, held at one value of every varied parameter
+    but the team size, and a figure with one panel per team size: (rows, notes, figure,
+    [(axes, robots)]); None without such runs."""
     rows, notes = baseline([r for r in ok(rows) if r.get("run_dir")
-                            and (Path(r["run_dir"]) / "trace.parquet").is_file()], {"robots"})
+                            and (Path(r["run_dir"]) / filename).is_file()], {"robots"})
     teams = sorted({r["robots"] for r in rows})
     if not teams:
         return None
     fig, axes = plt.subplots(1, len(teams), figsize=(max(4.5 * len(teams), 7), 3.6),
                              squeeze=False, sharey=True)
-    for ax, n in zip(axes[0], teams):
+    return rows, notes, fig, list(zip(axes[0], teams))
+
+
+def _finish_panels(fig, panels, rows: list[dict], ylabel: str, title: str, notes):
+    """Titles, axis labels and grids of _team_panels' panels, the mode legend and the figure title."""
+    for ax, n in panels:
+        ax.set_title(f"{n} robots", fontsize=9)
+        ax.set_xlabel("step")
+        ax.grid(alpha=0.3)
+    panels[0][0].set_ylabel(ylabel)
+    _legend(fig, modes_in(rows))
+    _title(fig, title, notes)
+    fig.tight_layout(rect=(0, 0.07, 1, 0.92))
+    return fig
+
+
+def progress_curves(rows: list[dict]):
+    """Cumulative discovered (dashed) and delivered (solid) targets over time, median over seeds."""
+    found = _team_panels(rows, "trace.parquet")
+    if found is None:
+        return None
+    rows, notes, fig, panels = found
+    for ax, n in panels:
         for mode in modes_in([r for r in rows if r["robots"] == n]):
             curves = [_counts(Path(r["run_dir"])) for r in rows if r["robots"] == n and r["mode"] == mode]
             curves = [c for c in curves if len(c[0])]
@@ -255,14 +279,8 @@ def progress_curves(rows: list[dict]):
         totals = values([r for r in rows if r["robots"] == n], "targets_total")
         if totals:
             ax.axhline(max(totals), color="k", lw=0.6, alpha=0.5)
-        ax.set_title(f"{n} robots", fontsize=9)
-        ax.set_xlabel("step")
-        ax.grid(alpha=0.3)
-    axes[0][0].set_ylabel("targets (dashed discovered, solid delivered)")
-    _legend(fig, modes_in(rows))
-    _title(fig, "cumulative targets, median over seeds", notes)
-    fig.tight_layout(rect=(0, 0.07, 1, 0.92))
-    return fig
+    return _finish_panels(fig, panels, rows, "targets (dashed discovered, solid delivered)",
+                          "cumulative targets, median over seeds", notes)
 
 
 def _air_bits(run_dir: Path) -> tuple[np.ndarray, np.ndarray]:
@@ -281,14 +299,11 @@ def _air_bits(run_dir: Path) -> tuple[np.ndarray, np.ndarray]:
 def channel_load(rows: list[dict]):
     """Bits on the air per step, median over seeds, per mode and team size (log axis), with
     the channel's capacity B_max: raw streams fill it, semantic updates come in bursts."""
-    rows, notes = baseline([r for r in ok(rows) if r.get("run_dir")
-                            and (Path(r["run_dir"]) / "packets.parquet").is_file()], {"robots"})
-    teams = sorted({r["robots"] for r in rows})
-    if not teams:
+    found = _team_panels(rows, "packets.parquet")
+    if found is None:
         return None
-    fig, axes = plt.subplots(1, len(teams), figsize=(max(4.5 * len(teams), 7), 3.6),
-                             squeeze=False, sharey=True)
-    for ax, n in zip(axes[0], teams):
+    rows, notes, fig, panels = found
+    for ax, n in panels:
         team = [r for r in rows if r["robots"] == n]
         for mode in modes_in(team):
             loads = [_air_bits(Path(r["run_dir"]))[1] for r in team if r["mode"] == mode]
@@ -303,14 +318,8 @@ def channel_load(rows: list[dict]):
         if len(caps) == 1 and num(next(iter(caps))):
             ax.axhline(next(iter(caps)), color="k", lw=0.8, ls=":", label="B_max")
         ax.set_yscale("log")
-        ax.set_title(f"{n} robots", fontsize=9)
-        ax.set_xlabel("step")
-        ax.grid(alpha=0.3)
-    axes[0][0].set_ylabel("bits on the air per step")
-    _legend(fig, modes_in(rows))
-    _title(fig, "channel load, median over seeds (dotted: B_max)", notes)
-    fig.tight_layout(rect=(0, 0.07, 1, 0.92))
-    return fig
+    return _finish_panels(fig, panels, rows, "bits on the air per step",
+                          "channel load, median over seeds (dotted: B_max)", notes)
 
 
 def sensitivity_keys(rows: list[dict]) -> list[str]:
