@@ -29,7 +29,6 @@ class Radio:
         self.channel = Channel(cfg.channel, n_robots, rng, cfg.rates.step_s, blackouts=blackouts)
         self.inboxes = [Inbox.from_config(cc) for _ in range(n_robots)]
         self.seq = [0] * n_robots
-        self.bits_queued = Counter()     # by section, of what was handed to the scheduler
         self.bits_sent = 0               # bits that crossed the channel
         self.bits_by_kind = Counter()    # bits of fully sent messages, by section (header, edges, ...)
         self.log = PacketLog(log_path)
