@@ -45,17 +45,23 @@ def progress_bar(total_steps: int, label: str):
 
 
 SUMMARY_KEYS = ["world", "mode", "perception", "robots", "seed", "completed", "steps", "targets_delivered",
-                "targets_total", "distance_m", "comm_bits", "ate_ekf_m", "ate_dead_reckoning_m", "ate_odom_m",
-                "wall_s"]
+                "targets_total", "distance_m", "comm_bits", "comm_latency_steps", "comm_dropped", "comm_lost",
+                "ate_ekf_m", "ate_dead_reckoning_m", "ate_odom_m", "wall_s"]
+
+
+def _shown(v) -> str:
+    if isinstance(v, dict):   # by kind or reason: "raw 7, status 6"
+        return ", ".join(f"{k} {x:g}" for k, x in v.items()) or "none"
+    if isinstance(v, float):
+        return f"{v:.3f}" if abs(v) < 1e4 else f"{v:.4g}"
+    return str(v)
 
 
 def print_summary(metrics: dict, out: Path) -> None:
     rows = [(k, metrics[k]) for k in SUMMARY_KEYS if k in metrics]
     width = max(len(k) for k, _ in rows)
     for k, v in rows:
-        if isinstance(v, float):
-            v = f"{v:.3f}" if abs(v) < 1e4 else f"{v:.4g}"
-        click.echo(f"  {k:<{width}}  {v}")
+        click.echo(f"  {k:<{width}}  {_shown(v)}")
     click.echo(f"  {'output':<{width}}  {out}")
 
 

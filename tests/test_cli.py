@@ -48,3 +48,12 @@ def test_run_small_end_to_end(tmp_path):
     r = run("run", "small", "--mode", "oracle", "--perception", "ideal", "--out", str(tmp_path / "o"))
     assert r.returncode == 0, r.stderr
     assert "completed" in r.stdout and (tmp_path / "o" / "metrics.json").is_file()
+
+
+def test_a_semantic_run_prints_its_channel_in_one_line_each(tmp_path):
+    r = run("run", "small", "--mode", "semantic", "--perception", "ideal", "--steps", "8",
+            "--set", "channel.loss=0.5", "--out", str(tmp_path / "s"))
+    assert r.returncode == 0, r.stderr
+    lines = {line.split()[0]: line.split(None, 1)[1] for line in r.stdout.splitlines() if line.strip()}
+    assert "heartbeat" in lines["comm_latency_steps"] and lines["comm_dropped"] == "none"
+    assert lines["comm_lost"].startswith("lost:loss ")
