@@ -364,6 +364,7 @@ def run_memory_bench(world: str = "warehouse", robots: int = 6, mode: str = "sem
     import tracemalloc
     from pathlib import Path
 
+    from testbed.runner import write_logs
     from testbed.sim.quiet import quiet_stdout
 
     if not 0 < baseline < steps:
@@ -385,13 +386,7 @@ def run_memory_bench(world: str = "warehouse", robots: int = 6, mode: str = "sem
         finally:
             if heap:
                 tracemalloc.stop()
-        result.trace.write(Path(scratch) / "trace.parquet")
-        result.extras["entities"].write(Path(scratch) / "entities.parquet")
-        names = ["trace.parquet", "entities.parquet"]
-        if result.extras["packets"] is not None:
-            result.extras["packets"].write(Path(scratch) / "packets.parquet")
-            names.append("packets.parquet")
-        file_bytes = {name: (Path(scratch) / name).stat().st_size for name in names}
+        file_bytes = {name: (Path(scratch) / name).stat().st_size for name in write_logs(result, Path(scratch))}
     icp_bytes = measure_icp_bytes_per_point(ep) if trim else None
     per_element = {"icp_map_points": icp_bytes, "icp_map_voxels": 0} if icp_bytes else None
     samples = sampler.samples

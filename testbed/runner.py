@@ -1,4 +1,4 @@
-"""Run one episode into a folder: config.yaml first, then trace, entity log, plots (the
+"""Run one episode into a folder: config.yaml first, then trace, entity log, packet log, plots (the
 trajectories and the scene snapshots, scene_<step>.png), and metrics.json last,
 each written to a temporary name and renamed, so an interrupted run never leaves a
 half-written metrics file (a folder without metrics.json is an unfinished run)."""
@@ -18,6 +18,21 @@ def write_atomic(path: Path, text: str) -> None:
     os.replace(tmp, path)
 
 
+def write_logs(result, out: Path) -> list[str]:
+    """Finish the logs an episode streamed into out (their last rows, then each file renamed
+    into place): trace, entity log, and in semantic and raw mode the packet log; a packet log
+    left there by an earlier run without a radio is removed. Returns the file names written."""
+    result.trace.write(out / "trace.parquet")
+    result.extras["entities"].write(out / "entities.parquet")
+    names = ["trace.parquet", "entities.parquet"]
+    if result.extras["packets"] is not None:
+        result.extras["packets"].write(out / "packets.parquet")
+        names.append("packets.parquet")
+    else:
+        (out / "packets.parquet").unlink(missing_ok=True)
+    return names
+
+
 def run_to_dir(cfg: Config, out: Path, progress=None, plot: bool = True) -> dict:
     from testbed.sim.quiet import quiet_stdout
 
@@ -31,12 +46,7 @@ def run_to_dir(cfg: Config, out: Path, progress=None, plot: bool = True) -> dict
         stale.unlink()  # this folder is being rerun: its old result no longer describes it
     write_atomic(out / "config.yaml", config_mod.dump(cfg))
     result = Episode(cfg, progress=progress, stream_dir=out).run()   # trace and entity log streamed
-    result.trace.write(out / "trace.parquet")   # their last rows, and the files renamed into place
-    result.extras["entities"].write(out / "entities.parquet")
-    if result.extras["packets"] is not None:   # semantic and raw modes: every packet
-        result.extras["packets"].write(out / "packets.parquet")
-    else:                                      # no radio: a file from an earlier run would mislead
-        (out / "packets.parquet").unlink(missing_ok=True)
+    write_logs(result, out)
     if plot:
         from testbed.report.plots import trajectory_plot
         from testbed.report.scene_plot import draw_snapshots

@@ -47,7 +47,7 @@ class PacketLog:
 
     def sent(self, posted: Posted, rec) -> None:
         """A packet on the air (a channel PacketRecord, with its outcome per receiver)."""
-        for receiver, outcome in sorted(rec.outcome.items()):
+        for receiver, outcome in rec.outcome.items():      # the channel fills it in receiver order
             self.rows.add(step=rec.step, queued=posted.queued, sender=rec.sender, receiver=receiver,
                           pid=rec.pid, kind=posted.kind, fragment=rec.fragment, bits=rec.bits,
                           due=rec.due_step, outcome=outcome)

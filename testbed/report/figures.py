@@ -289,10 +289,11 @@ def _air_bits(run_dir: Path) -> tuple[np.ndarray, np.ndarray]:
 
     t = pq.read_table(run_dir / "packets.parquet", columns=["step", "receiver", "pid", "bits"])
     step, receiver, pid, bits = (t.column(c).to_numpy() for c in ("step", "receiver", "pid", "bits"))
-    _, first = np.unique(np.where(receiver >= 0, pid, -1), return_index=True)
-    first = first[receiver[first] >= 0]
     last = int(step.max()) if len(step) else 0
-    per_step = np.bincount(step[first], weights=bits[first], minlength=last + 1)[1:]
+    on_air = receiver >= 0                                   # drop rows never went out
+    _, first = np.unique(pid[on_air], return_index=True)     # a packet's first receiver row
+    step, bits = step[on_air][first], bits[on_air][first]
+    per_step = np.bincount(step, weights=bits, minlength=last + 1)[1:]
     return np.arange(1, last + 1), per_step
 
 

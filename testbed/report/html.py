@@ -162,10 +162,15 @@ def channel_table(rows: list[dict]) -> str | None:
     if not columns:
         return None
     keys, groups = _configurations(logged)
-    body = [[*_named(key), *(_spread([r[k] if F.num(r.get(k)) else default for r in rs
-                                      if F.num(r.get(k)) or default is not None]) for k, _, default in columns)]
+    body = [[*_named(key), *(_spread(_with_default(rs, k, default)) for k, _, default in columns)]
             for key, rs in groups]
     return _table(keys + [h for _, h, _ in columns], body)
+
+
+def _with_default(rows: list[dict], key: str, default) -> list:
+    """The rows' values of key; a row without one counts as default, or is left out if None."""
+    vs = [r.get(key) if F.num(r.get(key)) else default for r in rows]
+    return [v for v in vs if v is not None]
 
 
 def paper_section(rows: list[dict]) -> str:
