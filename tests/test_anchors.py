@@ -7,6 +7,7 @@ import pytest
 
 from testbed.perception.anchors import SparseAnchors, surface_distance
 from testbed.sensors.camera import RgbdCamera
+from testbed.sensors.camera_model import T_robot_camera, depth_to_points_robot
 from testbed.sensors.settings import CameraConfig
 from testbed.sim.world import FLOOR_COLOUR, KIND_COLOURS
 
@@ -155,3 +156,23 @@ def test_surface_distance():
     # a point hovering above the open floor is far from every box, unless the floor counts
     assert surface_distance([[5, 5, 0.02]], boxes)[0] > 4
     assert surface_distance([[5, 5, 0.02]], boxes, include_floor=True)[0] == pytest.approx(0.02)
+
+
+
+def test_noiseless_depth_back_projects_onto_the_true_surfaces():
+    # A corridor: its side walls run along the view, where a principal point half a pixel
+    # off (it was, in cx) turns every ray by 8.7 mrad and puts the walls 1-4 cm off.
+    walls = [(0.5, 0.8, 0.0, 8.0, 1.0, 1.0), (0.5, -1.0, 0.0, 8.0, -0.8, 1.0)]
+    c = p.connect(p.DIRECT)
+    for b in walls:
+        lo, hi = np.array(b[:3]), np.array(b[3:])
+        vis = p.createVisualShape(p.GEOM_BOX, halfExtents=list((hi - lo) / 2),
+                                  rgbaColor=KIND_COLOURS["shelf"], physicsClientId=c)
+        p.createMultiBody(0, -1, vis, basePosition=list((lo + hi) / 2), physicsClientId=c)
+    cam = RgbdCamera(CameraConfig(), c)
+    f = cam.render(np.array([CAM_X, 0.0, CAM_Z]), np.eye(3), 0.0)
+    p.disconnect(c)
+    pts = depth_to_points_robot(f.depth, cam.K, T_robot_camera(CAM_X, CAM_Z))
+    assert len(pts) > 1000
+    d = surface_distance(pts, walls)
+    assert np.median(d) < 0.002 and np.percentile(d, 90) < 0.005

@@ -120,13 +120,14 @@ def test_gt_edges_depth_jump_and_crease_without_label_change():
     step[:, :30] = 2.0                              # near plane occludes a far one
     e = gt_edges(seg, step, K)
     assert e[:, 29].all() and e.sum() == 48         # one column, on the near side
-    xn = (np.arange(64) - K.cx) / K.fx
-    # a concave 90-degree corner 3 m ahead (walls z = 3 - |x|), seen from its axis
+    # a concave 90-degree corner 3 m ahead (walls z = 3 - |x|), seen from its axis, its
+    # apex between columns 31 and 32 (on a pixel, that pixel's two slopes meet at one point)
+    xn = (np.arange(64) - 31.5) / K.fx
     z = np.where(xn < 0, 3.0 / (1 - xn), 3.0 / (1 + xn)).astype(np.float32)
     corner = np.tile(z, (48, 1))
     e = gt_edges(seg, corner, K)
     cols = np.unique(np.nonzero(e)[1])
-    assert len(cols) == 1 and abs(cols[0] - K.cx) <= 1
+    assert len(cols) == 1 and abs(cols[0] - 31.5) <= 1
     assert not gt_edges(seg, corner, K, crease_deg=95).any()
 
 

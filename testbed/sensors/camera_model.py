@@ -27,11 +27,15 @@ class Intrinsics:
     @classmethod
     def from_fov(cls, width: int, height: int, fov_deg: float) -> "Intrinsics":
         """Vertical field of view, square pixels (as PyBullet's projection matrix).
-        TinyRenderer's rows sit half a pixel off the centre: measured on a rendered floor,
-        heights come out exact with cy = (H - 1)/2 - 0.5, and the floor is left-right
-        symmetric with cx = (W - 1)/2."""
+        TinyRenderer samples each pixel at its corner, not its centre, so the image centre
+        sits half a pixel off (W - 1)/2 and (H - 1)/2: cx = (W - 1)/2 + 0.5 (columns grow to
+        the right) and cy = (H - 1)/2 - 0.5 (rows grow downwards, the image's y is flipped).
+        Measured on noiseless renders: with these, wall points back-project onto the true
+        surfaces at a median 0.0 mm and floor heights come out exact; cx = (W - 1)/2 put
+        walls 13 mm off and turned every ICP increment by half a pixel (8.7 mrad at 128 x 96,
+        80 deg), a sideways creep of 3-4 mm a frame (tests/test_anchors.py)."""
         fy = (height / 2) / math.tan(math.radians(fov_deg) / 2)
-        return cls(width, height, fy, fy, (width - 1) / 2, (height - 1) / 2 - 0.5)
+        return cls(width, height, fy, fy, (width - 1) / 2 + 0.5, (height - 1) / 2 - 0.5)
 
     @property
     def hfov(self) -> float:
