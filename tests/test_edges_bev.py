@@ -160,11 +160,9 @@ def test_bev_drops_floor_texture_edges(scene):
     xy = bev_cells_to_world(mask, origin, CELL)
     in_plate = (np.abs(xy[:, 0] - 1.6) < 0.25) & (np.abs(xy[:, 1] + 0.2) < 0.25)
     assert not in_plate.any()
-    # every pixel marked: only obstacle-height points survive, never the open floor. z_min
-    # is raised here because the renderer's principal point sits half a pixel off K's, which
-    # lifts the floor seen at 6-8 m to 5-7 cm
+    # every pixel marked: only obstacle-height points survive, never the open floor
     everything, origin = edge_bev(np.ones_like(f.depth), f.depth, cam.K, (0.0, 0.0, 0.0),
-                                  CAM_X, CAM_Z, 0.5, z_min=0.1)
+                                  CAM_X, CAM_Z, 0.5)
     xy = bev_cells_to_world(everything, origin, CELL)
     d = np.min([_dist_to_outline(xy, _footprint(k)) for k in BOXES], axis=0)
     assert np.median(d) < CELL and (np.abs(xy[:, 0] - 1.6) > 0.25).all()
