@@ -159,20 +159,40 @@ def test_surface_distance():
 
 
 
-def test_noiseless_depth_back_projects_onto_the_true_surfaces():
-    # A corridor: its side walls run along the view, where a principal point half a pixel
-    # off (it was, in cx) turns every ray by 8.7 mrad and puts the walls 1-4 cm off.
-    walls = [(0.5, 0.8, 0.0, 8.0, 1.0, 1.0), (0.5, -1.0, 0.0, 8.0, -0.8, 1.0)]
+CORRIDOR = [(0.5, 0.8, 0.0, 8.0, 1.0, 1.0), (0.5, -1.0, 0.0, 8.0, -0.8, 1.0)]
+
+
+def _corridor_cloud(yaw: float = 0.0) -> np.ndarray:
+    """Noiseless robot-frame cloud of a corridor (walls along x), the robot at the origin
+    turned by yaw."""
     c = p.connect(p.DIRECT)
-    for b in walls:
+    for b in CORRIDOR:
         lo, hi = np.array(b[:3]), np.array(b[3:])
         vis = p.createVisualShape(p.GEOM_BOX, halfExtents=list((hi - lo) / 2),
                                   rgbaColor=KIND_COLOURS["shelf"], physicsClientId=c)
         p.createMultiBody(0, -1, vis, basePosition=list((lo + hi) / 2), physicsClientId=c)
     cam = RgbdCamera(CameraConfig(), c)
-    f = cam.render(np.array([CAM_X, 0.0, CAM_Z]), np.eye(3), 0.0)
+    R = np.array([[math.cos(yaw), -math.sin(yaw), 0.0], [math.sin(yaw), math.cos(yaw), 0.0], [0.0, 0.0, 1.0]])
+    f = cam.render(R @ np.array([CAM_X, 0.0, 0.0]) + [0.0, 0.0, CAM_Z], R, 0.0)
     p.disconnect(c)
-    pts = depth_to_points_robot(f.depth, cam.K, T_robot_camera(CAM_X, CAM_Z))
+    return depth_to_points_robot(f.depth, cam.K, T_robot_camera(CAM_X, CAM_Z))
+
+
+def test_noiseless_depth_back_projects_onto_the_true_surfaces():
+    # The corridor's side walls run along the view, where a principal point half a pixel
+    # off (it was, in cx) turns every ray by 8.7 mrad and puts the walls 1-4 cm off.
+    pts = _corridor_cloud()
     assert len(pts) > 1000
-    d = surface_distance(pts, walls)
+    d = surface_distance(pts, CORRIDOR)
     assert np.median(d) < 0.002 and np.percentile(d, 90) < 0.005
+
+
+def test_manhattan_heading_of_a_rendered_corridor_is_unbiased():
+    # the half-pixel cx had turned the walls' measured direction by about 0.5 deg
+    from testbed.estimation.icp import surface_normals
+    from testbed.estimation.manhattan import quarter_wrap, wall_manhattan
+    yaw = math.radians(10.0)
+    pts = _corridor_cloud(yaw)
+    phi, strength, pieces = wall_manhattan(*surface_normals(pts[:, :2], 0.1, 8))
+    assert pieces >= 40 and strength > 0.9
+    assert abs(math.degrees(quarter_wrap(phi + yaw))) < 0.2
