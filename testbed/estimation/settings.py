@@ -54,7 +54,10 @@ class EstimationConfig(Section):
         40, ge=1, description="least number of straight wall pieces (normal neighbourhoods "
         "of linearity > 0.9) for a heading measurement: a few, seen obliquely, can agree on "
         "a wrong direction")
-    manhattan_sigma_rad: float = Field(0.02, gt=0, description="std of that heading measurement")
+    manhattan_sigma_rad: float = Field(
+        0.01, gt=0, description="std of that heading measurement: measured per frame on the localize "
+        "route, 0.53-0.54 deg at nominal noise and 0.55-0.59 at 2x, unbiased, lag-1 correlation 0.03-0.26 "
+        "(0.02 before, when a half-pixel error in the camera's cx had biased it by 0.4 deg; docs/NOTES.md #4)")
     manhattan_max_correction_rad: float = Field(
         0.75, gt=0, le=0.785, description="a heading measurement further than this from the "
         "estimate is not used (near 45 deg, which axis the walls are becomes a guess); below "
