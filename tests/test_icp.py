@@ -318,3 +318,17 @@ def test_manhattan_innovation_is_modulo_90_degrees():
     ekf, mh = _heading_filter(yaw=1.6, var=1e-2)
     assert mh.update(ekf, (-0.05, 0.99, 100))
     assert ekf.pose[2] == pytest.approx(math.pi / 2 + 0.05, abs=0.005)
+
+
+def test_turning_adds_heading_variance_per_radian():
+    # the gyro's scale error is systematic: a full turn in place leaves heading_turn_std^2 * 2 pi
+    # of heading variance, however many ticks the turn took
+    Q = np.diag([1e-8, 1e-8, 1e-10])
+    for ticks in (10, 40):
+        base = Localizer(EstimationConfig(icp_enabled=False, odom_cov_inflation=1.0, heading_turn_std=0.0))
+        turn = Localizer(EstimationConfig(icp_enabled=False, odom_cov_inflation=1.0, heading_turn_std=0.005))
+        for _ in range(ticks):
+            base.odom_tick((0.0, 0.0, 2 * np.pi / ticks), Q)
+            turn.odom_tick((0.0, 0.0, 2 * np.pi / ticks), Q)
+        extra = turn.cov[2, 2] - base.cov[2, 2]
+        assert abs(extra - 0.005 ** 2 * 2 * np.pi) < 1e-9

@@ -67,9 +67,17 @@ def test_the_icp_increment_std_follows_the_noise_above_nominal():
 
     est = EstimationConfig(icp_rel_sigma_xy=0.02)
     assert est.for_noise(2.0).icp_rel_sigma_xy == 0.04
-    assert est.for_noise(1.0) is est and est.for_noise(0.0) is est   # sampling error stays
+    assert est.for_noise(1.0).icp_rel_sigma_xy == est.for_noise(0.0).icp_rel_sigma_xy == 0.02  # sampling error stays
     off = EstimationConfig(icp_rel_sigma_xy=0.02, icp_sigma_follows_noise=False)
     assert off.for_noise(3.0).icp_rel_sigma_xy == 0.02
+
+
+def test_the_turn_term_follows_the_gyro_s_noise_at_every_scale():
+    from testbed.estimation.settings import EstimationConfig
+
+    est = EstimationConfig(heading_turn_std=0.005)
+    assert est.for_noise(2.0).heading_turn_std == 0.01 and est.for_noise(0.0).heading_turn_std == 0.0
+    assert est.for_noise(1.0).heading_turn_std == 0.005
 
 
 def test_each_robot_s_filter_runs_with_the_settings_for_its_noise():

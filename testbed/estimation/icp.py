@@ -288,6 +288,9 @@ class Localizer:
         increment when delta takes its heading from elsewhere (the gyro)."""
         delta = np.asarray(delta, float)
         Q = np.asarray(Q, float) * self.cfg.odom_cov_inflation
+        if self.cfg.heading_turn_std > 0:   # the turn's systematic part (EstimationConfig)
+            Q = Q.copy()
+            Q[2, 2] += self.cfg.heading_turn_std ** 2 * abs(float(delta[2]))
         self.ekf.predict(delta, Q)
         self.pose_dead_reckoning = compose(self.pose_dead_reckoning, delta)
         self.pose_odom = compose(self.pose_odom, delta if wheel_delta is None else wheel_delta)

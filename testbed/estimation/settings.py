@@ -87,11 +87,20 @@ class EstimationConfig(Section):
     odom_cov_inflation: float = Field(
         5.0, gt=0, description="multiplies the odometry covariance (its systematic part is "
         "correlated over ticks)")
+    heading_turn_std: float = Field(
+        0.0, ge=0, description="heading std added per sqrt(radian) turned, at nominal noise (times "
+        "noise.scale): the gyro's scale error (scale_std 0.2 %) is systematic, so a full turn leaves "
+        "0.2 % of 2 pi = 0.72 deg, while its per-tick variance summed over the ticks of the turn "
+        "claims about 0.3; 0.005 sqrt(2 pi) is that 0.72 deg. Off (0) by default: 0.005 made the "
+        "missions' heading consistent but let wrong position fixes through (docs/NOTES.md #4)")
     normal_neighbours: int = Field(8, ge=3, description="neighbours for the 2D normals of the "
                                    "degeneracy test")
 
     def for_noise(self, scale: float) -> "EstimationConfig":
-        """The settings a robot's filter runs with under noise.scale (icp_sigma_follows_noise)."""
-        if not self.icp_sigma_follows_noise or scale <= 1.0:
-            return self
-        return self.model_copy(update={"icp_rel_sigma_xy": self.icp_rel_sigma_xy * scale})
+        """The settings a robot's filter runs with under noise.scale: the turn term always follows
+        the scale (the gyro's error does), the ICP increment's std above nominal only
+        (icp_sigma_follows_noise)."""
+        update = {"heading_turn_std": self.heading_turn_std * scale}
+        if self.icp_sigma_follows_noise and scale > 1.0:
+            update["icp_rel_sigma_xy"] = self.icp_rel_sigma_xy * scale
+        return self.model_copy(update=update)
