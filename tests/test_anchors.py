@@ -18,39 +18,35 @@ BOXES = [(2.0, 0.3, 0.0, 2.6, 1.2, 1.0), (2.5, -1.4, 0.0, 3.0, -0.6, 0.5),
          (5.0, -5.0, 0.0, 5.2, 5.0, 2.5)]
 
 
-@pytest.fixture(scope="module")
-def frame():
+def _render(boxes, eye, R, floor: bool = True):
+    """(K, depth) of one noiseless frame from eye (world) with base rotation R, over the
+    floor (when floor) and the axis-aligned boxes, all grey shelves."""
     c = p.connect(p.DIRECT)
-    shapes = [((5, 0, -0.05), (10, 10, 0.05), FLOOR_COLOUR)]
-    for b in BOXES:
+    shapes = [((5, 0, -0.05), (10, 10, 0.05), FLOOR_COLOUR)] if floor else []
+    for b in boxes:
         lo, hi = np.array(b[:3]), np.array(b[3:])
         shapes.append(((lo + hi) / 2, (hi - lo) / 2, KIND_COLOURS["shelf"]))
     for centre, half, rgba in shapes:
         vis = p.createVisualShape(p.GEOM_BOX, halfExtents=list(half), rgbaColor=rgba, physicsClientId=c)
         p.createMultiBody(0, -1, vis, basePosition=list(centre), physicsClientId=c)
     cam = RgbdCamera(CameraConfig(), c)
-    eye = np.array([POSE[0] + CAM_X, POSE[1], CAM_Z])
-    f = cam.render(eye, np.eye(3), 0.0)
+    f = cam.render(np.asarray(eye, float), R, 0.0)
     p.disconnect(c)
     return cam.K, f.depth
+
+
+@pytest.fixture(scope="module")
+def frame():
+    return _render(BOXES, (POSE[0] + CAM_X, POSE[1], CAM_Z), np.eye(3))
 
 
 def _render_pitched(pitch_rad: float):
     """A camera pitched down by pitch_rad (a base tipped by its load) over a long, bare floor
     with one far wall, and that wall's box."""
-    c = p.connect(p.DIRECT)
     wall = (7.5, -5.0, 0.0, 7.7, 5.0, 2.5)
-    lo, hi = np.array(wall[:3]), np.array(wall[3:])
-    for centre, half, rgba in [((5, 0, -0.05), (10, 10, 0.05), FLOOR_COLOUR),
-                               ((lo + hi) / 2, (hi - lo) / 2, KIND_COLOURS["shelf"])]:
-        vis = p.createVisualShape(p.GEOM_BOX, halfExtents=list(half), rgbaColor=rgba, physicsClientId=c)
-        p.createMultiBody(0, -1, vis, basePosition=list(centre), physicsClientId=c)
-    cam = RgbdCamera(CameraConfig(), c)
     ca, sa = math.cos(pitch_rad), math.sin(pitch_rad)
     R = np.array([[ca, 0.0, sa], [0.0, 1.0, 0.0], [-sa, 0.0, ca]])   # +x tipped down
-    f = cam.render(np.array([CAM_X, 0.0, CAM_Z]), R, 0.0)
-    p.disconnect(c)
-    return (cam.K, f.depth), wall
+    return _render([wall], (CAM_X, 0.0, CAM_Z), R), wall
 
 
 def test_a_pitched_camera_puts_no_anchors_on_the_floor():
@@ -158,24 +154,15 @@ def test_surface_distance():
     assert surface_distance([[5, 5, 0.02]], boxes, include_floor=True)[0] == pytest.approx(0.02)
 
 
-
 CORRIDOR = [(0.5, 0.8, 0.0, 8.0, 1.0, 1.0), (0.5, -1.0, 0.0, 8.0, -0.8, 1.0)]
 
 
 def _corridor_cloud(yaw: float = 0.0) -> np.ndarray:
-    """Noiseless robot-frame cloud of a corridor (walls along x), the robot at the origin
-    turned by yaw."""
-    c = p.connect(p.DIRECT)
-    for b in CORRIDOR:
-        lo, hi = np.array(b[:3]), np.array(b[3:])
-        vis = p.createVisualShape(p.GEOM_BOX, halfExtents=list((hi - lo) / 2),
-                                  rgbaColor=KIND_COLOURS["shelf"], physicsClientId=c)
-        p.createMultiBody(0, -1, vis, basePosition=list((lo + hi) / 2), physicsClientId=c)
-    cam = RgbdCamera(CameraConfig(), c)
+    """Noiseless robot-frame cloud of a corridor (walls along x, no floor), the robot at the
+    origin turned by yaw."""
     R = np.array([[math.cos(yaw), -math.sin(yaw), 0.0], [math.sin(yaw), math.cos(yaw), 0.0], [0.0, 0.0, 1.0]])
-    f = cam.render(R @ np.array([CAM_X, 0.0, 0.0]) + [0.0, 0.0, CAM_Z], R, 0.0)
-    p.disconnect(c)
-    return depth_to_points_robot(f.depth, cam.K, T_robot_camera(CAM_X, CAM_Z))
+    K, depth = _render(CORRIDOR, R @ np.array([CAM_X, 0.0, 0.0]) + [0.0, 0.0, CAM_Z], R, floor=False)
+    return depth_to_points_robot(depth, K, T_robot_camera(CAM_X, CAM_Z))
 
 
 def test_noiseless_depth_back_projects_onto_the_true_surfaces():

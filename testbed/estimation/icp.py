@@ -287,9 +287,8 @@ class Localizer:
         """delta, Q: the increment the filter predicts with; wheel_delta: the wheels' own
         increment when delta takes its heading from elsewhere (the gyro)."""
         delta = np.asarray(delta, float)
-        Q = np.asarray(Q, float) * self.cfg.odom_cov_inflation
+        Q = np.asarray(Q, float) * self.cfg.odom_cov_inflation   # a new array: the caller's stays
         if self.cfg.heading_turn_std > 0:   # the turn's systematic part (EstimationConfig)
-            Q = Q.copy()
             Q[2, 2] += self.cfg.heading_turn_std ** 2 * abs(float(delta[2]))
         self.ekf.predict(delta, Q)
         self.pose_dead_reckoning = compose(self.pose_dead_reckoning, delta)
