@@ -133,11 +133,23 @@ def test_no_fix_from_references_placed_no_better_than_me_or_from_one_wall():
 
 
 def test_a_fix_far_beyond_both_covariances_is_refused():
-    reloc = Relocalizer(SceneConfig())
+    """The gate: the shift's squared Mahalanobis distance under my covariance plus the fix's
+    own against relocalize_gate_chi2. 0.5 m while I believe myself within 0.16 m std is 5.2:
+    fused at 9.21 (chi2 99 %), refused at the default."""
     truth = walls()
-    reloc.add_reference(truth, np.diag([1e-4, 1e-4]))
-    # 0.6 m off while I believe myself within 0.16 m std: not plausible, not fused
-    assert reloc.fix(0.0, truth + [0.6, 0.0, 0.0], (7.0, 7.0), np.diag([0.16 ** 2, 0.16 ** 2])) is None
+
+    def fixed(offset, gate=None) -> bool:
+        cfg = SceneConfig() if gate is None else SceneConfig(relocalize_gate_chi2=gate)
+        reloc = Relocalizer(cfg)
+        reloc.add_reference(truth, np.diag([1e-4, 1e-4]))
+        args = (truth + [offset, 0.0, 0.0], (7.0, 7.0), np.diag([0.16 ** 2, 0.16 ** 2]))
+        reloc.fix(0.0, *args)
+        return reloc.fix(1.0, *args) is not None   # confirmed by the next view, unless gated
+
+    assert fixed(0.3)                   # 1.9: plausible
+    assert not fixed(0.5)
+    assert fixed(0.5, gate=9.21)
+    assert not fixed(0.9, gate=9.21)    # 16.8
 
 
 def test_due_only_after_the_period_and_when_uncertain():

@@ -88,11 +88,13 @@ class EstimationConfig(Section):
         5.0, gt=0, description="multiplies the odometry covariance (its systematic part is "
         "correlated over ticks)")
     heading_turn_std: float = Field(
-        0.0, ge=0, description="heading std added per sqrt(radian) turned, at nominal noise (times "
+        0.005, ge=0, description="heading std added per sqrt(radian) turned, at nominal noise (times "
         "noise.scale): the gyro's scale error (scale_std 0.2 %) is systematic, so a full turn leaves "
         "0.2 % of 2 pi = 0.72 deg, while its per-tick variance summed over the ticks of the turn "
-        "claims about 0.3; 0.005 sqrt(2 pi) is that 0.72 deg. Off (0) by default: 0.005 made the "
-        "missions' heading consistent but let wrong position fixes through (docs/NOTES.md #4)")
+        "claims about 0.3; 0.005 sqrt(2 pi) is that 0.72 deg. With it the missions' heading lies "
+        "inside its 95 % bound 94-97 % of the time (61-94 % at 0), and a robot that spun in the depot "
+        "no longer places its anchors as if its heading were sure; it needs the fix gate at 4.61 "
+        "(scene.relocalize_gate_chi2), or wrong fixes get through (docs/NOTES.md #4)")
     normal_neighbours: int = Field(8, ge=3, description="neighbours for the 2D normals of the "
                                    "degeneracy test")
 

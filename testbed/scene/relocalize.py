@@ -36,8 +36,6 @@ from testbed.scene.objects import worst_std
 from testbed.scene.settings import SceneConfig
 from testbed.scene.shared_scene import ICP_GATE0_M, MIN_FITNESS, voxel_keys, planar_icp
 
-FIX_GATE_CHI2 = 9.21     # chi2 2 dof 99 %: the shift against my covariance and the references'
-
 
 @dataclass
 class PositionFix:
@@ -142,7 +140,7 @@ class Relocalizer:
             return None
         _, idx = cKDTree(Q).query(P + np.r_[shift, 0.0])
         R = (float(np.mean(qvar[idx])) + c.relocalize_sigma_m ** 2) * np.eye(2)
-        if float(shift @ np.linalg.solve(my_cov + R, shift)) > FIX_GATE_CHI2:
+        if float(shift @ np.linalg.solve(my_cov + R, shift)) > c.relocalize_gate_chi2:
             return None
         # Repeating structure (shelf rows, pillars) can fit one view at a wrong offset; a
         # wrong offset rarely repeats from the next view, the true one does.

@@ -59,6 +59,13 @@ class SceneConfig(Section):
         "its previous fix, in its own fused map and in its teammates' (its headers carry its sum of "
         "fixes), each by its share of the shift: its position variance when it placed them over "
         "its variance just before the fix (the error of a random walk, given where it ended)")
+    relocalize_gate_chi2: float = Field(
+        4.61, gt=0, description="refuse a registration whose shift is further than this (squared "
+        "Mahalanobis) from zero under my position covariance plus the fix's own (chi2 2 dof: 4.61 is "
+        "90 %, 9.21 99 %). Rack uprights repeat along an aisle: a view registers onto well-placed "
+        "references 0.6-0.9 m off along it, and with the heading's turn term (estimation."
+        "heading_turn_std) such shifts passed 9.21; at nominal noise, ten seeds, 4.61 refused them "
+        "(ATE 0.141 against 0.157 m at 9.21) and kept the good fixes (docs/NOTES.md #4)")
     relocalize_period_s: float = Field(1.0, ge=0, description="try a position fix at most this often")
     relocalize_confirm_s: float = Field(
         3.0, gt=0, description="a registration becomes a fix when the next, at most this much later, agrees")
