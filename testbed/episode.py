@@ -467,7 +467,7 @@ class Episode:
         reloc = a.know.scene.relocalizer
         if reloc is None:
             return
-        reloc.add_own(anchors, a.cov)
+        reloc.add_own(anchors, a.cov, fixed=bool(np.any(a.fix_shift)))
         if not reloc.due(t, a.cov):
             return
         with self.prof.stage("fusion"):

@@ -64,6 +64,16 @@ def test_anchors_placed_worse_than_any_fix_may_use_are_not_kept():
     assert len(reloc.refs) > 0
 
 
+def test_anchors_of_a_robot_that_took_a_fix_are_not_kept():
+    """One wrong fix must not spread: a fixed robot never places references, however sure its
+    covariance says it is."""
+    reloc = Relocalizer(SceneConfig())
+    reloc.add_reference(walls(), np.diag([0.01, 0.01]), fixed=True)
+    assert len(reloc.refs) == 0
+    reloc.add_reference(walls(), np.diag([0.01, 0.01]))
+    assert len(reloc.refs) > 0
+
+
 def test_a_fix_recovers_my_offset_from_well_placed_references():
     cfg = SceneConfig()
     reloc = Relocalizer(cfg)
@@ -207,7 +217,7 @@ def test_own_anchors_become_references_only_when_asked(monkeypatch):
     from testbed.episode import Episode
 
     seen = []
-    monkeypatch.setattr(Relocalizer, "add_reference", lambda self, p, cov, conf=None: seen.append(len(p)))
+    monkeypatch.setattr(Relocalizer, "add_reference", lambda self, p, cov, conf=None, fixed=False: seen.append(len(p)))
     for own in (False, True):
         seen.clear()
         cfg = config.load("small", overrides=["run.max_steps=2", f"scene.relocalize_own={str(own).lower()}"],

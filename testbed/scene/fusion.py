@@ -58,7 +58,8 @@ class Fusion:
             a.know.scene.receive_anchors(sender, msg.anchors.points, msg.anchors.conf, t,
                                          frame_offset_cov(h.cov, a.cov), h.cov)
             if a.know.scene.relocalizer is not None:
-                a.know.scene.relocalizer.add_reference(msg.anchors.points, h.cov, msg.anchors.conf)
+                a.know.scene.relocalizer.add_reference(msg.anchors.points, h.cov, msg.anchors.conf,
+                                                        fixed=bool(h.fix_x or h.fix_y))
         hx, hy = self._xy(sender, (h.x, h.y))[0]
         mate = a.know.teammates.get(sender)
         if mate is None:

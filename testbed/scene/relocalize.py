@@ -20,10 +20,9 @@ position + the shift, with covariance the references' placement variance plus
 relocalize_sigma_m squared. Repeated fixes against the same
 references share their error, and a teammate may have been fixed from me: the filter fuses z
 by covariance intersection (estimation/ekf.py: PoseEKF.update_position_ci), which stays
-consistent whatever those correlations are. A fixed robot's covariance stays above that of
-its fix, so with relocalize_sigma_m at least relocalize_ref_max_std_m (the references' own
-variance is never zero) its later anchors are never references: one wrong fix cannot spread
-through the team.
+consistent whatever those correlations are. A robot that has taken a fix (its headers carry
+its sum of fixes) never places references again: one wrong fix cannot spread through the
+team.
 """
 from __future__ import annotations
 
@@ -93,20 +92,21 @@ class Relocalizer:
         self.accepted = 0
         self._candidate: tuple[float, np.ndarray] | None = None   # (time, shift) to confirm
 
-    def add_reference(self, points: np.ndarray, cov, conf=None) -> None:
+    def add_reference(self, points: np.ndarray, cov, conf=None, fixed: bool = False) -> None:
         """A teammate's anchors as it sent them (its frame) and its position covariance
         then (its header: at or after their placement, so no smaller than theirs). Anchors
-        placed worse than any fix may use (relocalize_ref_max_std_m) are not kept: most
-        messages after the first minute are such, and the store stays small."""
+        placed worse than any fix may use (relocalize_ref_max_std_m) are not kept, nor those
+        of a robot that has taken a fix (fixed: its header's sum of fixes is not zero), so one
+        wrong fix cannot spread through the team."""
         var = worst_std(np.asarray(cov, float)[:2, :2]) ** 2
-        if var <= self.cfg.relocalize_ref_max_std_m ** 2:
+        if var <= self.cfg.relocalize_ref_max_std_m ** 2 and not fixed:
             self.refs.add(points, var, conf)
 
-    def add_own(self, points: np.ndarray, my_cov) -> None:
+    def add_own(self, points: np.ndarray, my_cov, fixed: bool = False) -> None:
         """My own anchors of this frame: references too with relocalize_own (loop closure on
         what I mapped while I was surer of my position)."""
         if self.cfg.relocalize_own:
-            self.add_reference(points, my_cov)
+            self.add_reference(points, my_cov, fixed=fixed)
 
     def due(self, t: float, my_cov) -> bool:
         """Time for another try: the period has passed and I am uncertain enough to gain."""

@@ -65,7 +65,8 @@ class SceneConfig(Section):
         "90 %, 9.21 99 %). Rack uprights repeat along an aisle: a view registers onto well-placed "
         "references 0.6-0.9 m off along it, and with the heading's turn term (estimation."
         "heading_turn_std) such shifts passed 9.21; at nominal noise, ten seeds, 4.61 refused them "
-        "(ATE 0.141 against 0.157 m at 9.21) and kept the good fixes (docs/NOTES.md #4)")
+        "(seeds 5 and 8: ATE 0.155 and 0.228 m against 0.309 and 0.332 at 9.21, the worst fix 0.12 and "
+        "0.39 m off against 0.78 and 0.86) and kept the good fixes (docs/NOTES.md #4)")
     relocalize_period_s: float = Field(1.0, ge=0, description="try a position fix at most this often")
     relocalize_confirm_s: float = Field(
         3.0, gt=0, description="a registration becomes a fix when the next, at most this much later, agrees")
@@ -89,6 +90,6 @@ class SceneConfig(Section):
     relocalize_sigma_m: float = Field(
         0.15, gt=0, description="std added to the references' placement std: registration error and "
         "both robots' heading errors times range (at 2x noise fixes were 0.05-0.1 m off the truth, "
-        "some 0.4-0.5 m). Keep it at least relocalize_ref_max_std_m, so that a robot's fixes never "
-        "make its own anchors references and one wrong fix cannot spread: 0.1 (below it) gave worse "
-        "anchors, objects and ATE than 0.15 at 2x noise, and 0.05 made robots confident on wrong fixes")
+        "some 0.4-0.5 m). 0.1 gave worse anchors, objects and ATE than 0.15 at 2x "
+        "noise, and 0.05 made robots confident on wrong fixes. (A robot that has taken a fix never "
+        "places references, whatever its covariance: its headers carry its sum of fixes.)")
