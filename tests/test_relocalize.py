@@ -20,6 +20,16 @@ def walls(corner=(5.0, 5.0), length=4.0, step=0.1, both=True) -> np.ndarray:
     return np.concatenate(pts)
 
 
+def _confirmed(cfg, refs, ref_std, mine, my_xy, my_std) -> bool:
+    """Whether my view `mine`, seen twice a second apart against references placed with
+    ref_std, becomes a fix (the second view confirms the first, unless a gate refuses it)."""
+    reloc = Relocalizer(cfg)
+    reloc.add_reference(refs, np.diag([ref_std ** 2, ref_std ** 2]))
+    cov = np.diag([my_std ** 2, my_std ** 2])
+    reloc.fix(10.0, mine, my_xy, cov)
+    return reloc.fix(11.0, mine, my_xy, cov) is not None
+
+
 def test_references_keep_the_best_placed_anchor_per_voxel_and_stay_bounded():
     refs = ReferenceAnchors(0.2, 1000)
     p = np.array([[1.05, 1.05, 0.5]])
@@ -103,12 +113,8 @@ def test_a_far_shift_needs_a_better_fit():
     assert 0.6 < len(truth) / (len(truth) + len(unseen)) < cfg.relocalize_far_fitness
 
     def fixed(offset) -> bool:
-        reloc = Relocalizer(cfg)
-        reloc.add_reference(truth, np.diag([0.01 ** 2, 0.01 ** 2, 1e-4]))
         mine = np.concatenate([truth, unseen]) + np.r_[offset, 0.0]
-        args = (np.array([7.0, 7.0]) + offset, np.diag([0.5 ** 2, 0.5 ** 2]))
-        reloc.fix(10.0, mine, *args)
-        return reloc.fix(11.0, mine, *args) is not None
+        return _confirmed(cfg, truth, 0.01, mine, np.array([7.0, 7.0]) + offset, 0.5)
 
     assert fixed(np.array([0.15, -0.1]))        # near: the partial overlap is enough
     assert not fixed(np.array([0.4, -0.3]))     # far: the same fit is not
@@ -150,11 +156,7 @@ def test_a_fix_far_beyond_both_covariances_is_refused():
 
     def fixed(offset, gate=None) -> bool:
         cfg = SceneConfig() if gate is None else SceneConfig(relocalize_gate_chi2=gate)
-        reloc = Relocalizer(cfg)
-        reloc.add_reference(truth, np.diag([1e-4, 1e-4]))
-        args = (truth + [offset, 0.0, 0.0], (7.0, 7.0), np.diag([0.16 ** 2, 0.16 ** 2]))
-        reloc.fix(0.0, *args)
-        return reloc.fix(1.0, *args) is not None   # confirmed by the next view, unless gated
+        return _confirmed(cfg, truth, 0.01, truth + [offset, 0.0, 0.0], (7.0, 7.0), 0.16)
 
     assert fixed(0.3)                   # 1.9: plausible
     assert not fixed(0.5)
