@@ -147,7 +147,7 @@ def print_sweep(summary: dict) -> None:
 @cli.command()
 @click.argument("spec", required=False, type=click.Path())
 @click.option("--preset", default=None, help="a shipped sweep instead of SPEC: pose-noise, team-size, bandwidth, loss, loss30, paper, "
-              "alignment, kill, blackout")
+              "alignment, alignment-floor, kill, blackout")
 @click.option("--out", type=click.Path(), default=None, help="sweep folder (default sweeps/<name>)")
 @click.option("--workers", type=click.IntRange(min=1), default=None, help="parallel runs (local default 1; ray: all CPUs)")
 @click.option("--executor", type=click.Choice(["local", "ray"]), default="local")

@@ -30,6 +30,14 @@ class SceneConfig(Section):
     align_min_overlap: int = Field(40, ge=3, description="matched anchors needed to accept a frame correction")
     align_max_rmse_m: float = Field(0.08, gt=0, description="max point-to-plane RMSE of an accepted registration")
     align_gain: float = Field(0.5, gt=0, le=1, description="blend of an accepted registration into the correction")
+    align_shrink: bool = Field(
+        False, description="shrink a registered frame offset towards zero by both robots' position "
+        "covariances against the registration error (align_gate_floor_m) before blending it in "
+        "(FrameAligner._shrunk_step). With odometry and gyro noise off and the sensors at 2x "
+        "(`--preset alignment-floor`, seeds 0-4) alignment without it added error (fused anchors "
+        "0.077 against 0.057 m with alignment off) and with it did not (0.059); at 2x noise over "
+        "20 seeds and at nominal over 10 it changed nothing beyond the seeds' spread, so it is off "
+        "(docs/NOTES.md #6)")
     align_period_s: float = Field(5.0, ge=0, description="register a sender's anchors at most this often")
     align_max_jump_m: float = Field(
         1.0, gt=0, description="largest accepted change of a correction at the overlap, per registration "

@@ -40,7 +40,10 @@ A small damping keeps a direction the overlap does not constrain (one straight w
 along it) at its prior value instead of letting it wander. A registration is accepted only
 with enough matched anchors, a high enough fitness, a low point-to-plane RMSE and a bounded
 jump from the current correction, and when both robots' pose covariances allow the offset
-and the turn it claims (FrameAligner._plausible); it is then blended in with gain
+and the turn it claims (FrameAligner._plausible); with cfg.align_shrink (off by default) its
+offset at the overlap is first shrunk towards zero by what those covariances allow against the
+registration's own error (confident robots' frames agree, and a registration is off by its own
+error whatever the robots' drift); it is then blended in with gain
 cfg.align_gain at the overlap (that share of the turn about the overlap's centre and of the
 shift there), so one bad registration moves the correction only part-way and later messages
 keep tracking the drift. The turn matters most: a correction is applied to everything a
@@ -407,11 +410,26 @@ class FrameAligner:
         total = reg.T @ T0
         if prior_cov is not None and not self._plausible(total, c, prior_cov):
             return False
+        if prior_cov is not None and self.cfg.align_shrink:
+            dxy = self._shrunk_step(T0, total, c, prior_cov)
         # blend part-way at the overlap: a part of the turn about c, a part of the shift there
         # (blending the parameters about the frame origin would move the overlap elsewhere)
         g = self.cfg.align_gain
         self._params[sender] = se2_params(se2_about(g * np.r_[dxy, dyaw], c) @ T0)
         return True
+
+    def _shrunk_step(self, T0: np.ndarray, total: np.ndarray, at: np.ndarray, prior_cov) -> np.ndarray:
+        """The step from the current correction T0 towards the registration's (total), at the
+        overlap `at`, with the registered offset shrunk towards zero by what the robots'
+        covariances allow: the two frames' offset there is about N(0, S), S both position
+        covariances, and the registration measures it with error align_gate_floor_m, so its
+        best estimate is S (S + floor^2 I)^-1 times the registered offset. Confident robots
+        (S small) then keep their frames together instead of following registration noise."""
+        S = np.asarray(prior_cov, float)[:2, :2]
+        K = S @ np.linalg.inv(S + np.eye(2) * self.cfg.align_gate_floor_m ** 2)
+        src = apply_se2(np.linalg.inv(T0), at[None])[0]   # the overlap as the sender has it
+        off0, off = at - src, apply_se2(total, src[None])[0] - src
+        return K @ off - off0
 
     def _plausible(self, T: np.ndarray, at: np.ndarray, prior_cov) -> bool:
         """Could the two frames be this far apart at the overlap `at`, and turned this much?
