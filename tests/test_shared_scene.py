@@ -288,18 +288,17 @@ def test_a_registration_is_blended_in_at_the_overlap(clouds):
 def test_confident_robots_shrink_a_registered_offset_towards_zero(clouds):
     """Both robots at 0.1 m std: a 0.3 m offset passes the gate, but the frames' offset is
     N(0, 2 x 0.1^2) a priori and the registration measures it to align_gate_floor_m (0.1 m),
-    so the correction settles at S / (S + 0.1^2) = 2/3 of it; at 1 m std it follows (0.98)."""
+    so the correction settles at S / (S + 0.1^2) = 2/3 of it; at 1 m std it follows (0.995)."""
     _, mine, theirs, _ = clouds
     T_true = offset(0.24, -0.18, 0.0, np.array([19.0, 10.0]))   # 0.3 m
     P = to_frame(T_true, theirs[0])
     moved = {}
-    for sd in (0.1, 1.0):
-        for shrink in (True, False):
-            scene = own_scene(mine, SceneConfig(align_shrink=shrink))
-            acc = [scene.aligner.update(1, P, scene.own_anchors()[0], 2 * _pose_cov(sd, 0.05))
-                   for _ in range(12)]
-            assert all(acc)
-            moved[sd, shrink] = np.hypot(*scene.aligner.correction(1)[:2])
+    for sd, shrink in ((0.1, True), (0.1, False), (1.0, True)):
+        scene = own_scene(mine, SceneConfig(align_shrink=shrink))
+        acc = [scene.aligner.update(1, P, scene.own_anchors()[0], 2 * _pose_cov(sd, 0.05))
+               for _ in range(12)]
+        assert all(acc)
+        moved[sd, shrink] = np.hypot(*scene.aligner.correction(1)[:2])
     assert abs(moved[0.1, True] - 0.2) < 0.03
     assert abs(moved[0.1, False] - 0.3) < 0.03
     assert abs(moved[1.0, True] - 0.3) < 0.03

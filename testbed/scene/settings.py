@@ -35,9 +35,10 @@ class SceneConfig(Section):
         "covariances against the registration error (align_gate_floor_m) before blending it in "
         "(FrameAligner._shrunk_step). With odometry and gyro noise off and the sensors at 2x "
         "(`--preset alignment-floor`, seeds 0-4) alignment without it added error (fused anchors "
-        "0.077 against 0.057 m with alignment off) and with it did not (0.059); at 2x noise over "
-        "20 seeds and at nominal over 10 it changed nothing beyond the seeds' spread, so it is off "
-        "(docs/NOTES.md #6)")
+        "0.077 against 0.057 m with alignment off) and with it did not (0.059); at half noise it cut "
+        "the mission object error (0.065 against 0.087 m) but the missions ran longer; at 2x noise "
+        "over 20 seeds and at nominal over 10 it changed nothing beyond the seeds' spread, and one "
+        "nominal seed's detection error went over 0.15 m: off (docs/NOTES.md #6, session 18)")
     align_period_s: float = Field(5.0, ge=0, description="register a sender's anchors at most this often")
     align_max_jump_m: float = Field(
         1.0, gt=0, description="largest accepted change of a correction at the overlap, per registration "
