@@ -31,14 +31,14 @@ class SceneConfig(Section):
     align_max_rmse_m: float = Field(0.08, gt=0, description="max point-to-plane RMSE of an accepted registration")
     align_gain: float = Field(0.5, gt=0, le=1, description="blend of an accepted registration into the correction")
     align_shrink: bool = Field(
-        False, description="shrink a registered frame offset towards zero by both robots' position "
+        True, description="shrink a registered frame offset towards zero by both robots' position "
         "covariances against the registration error (align_gate_floor_m) before blending it in "
-        "(FrameAligner._shrunk_step). With odometry and gyro noise off and the sensors at 2x "
-        "(`--preset alignment-floor`, seeds 0-4) alignment without it added error (fused anchors "
-        "0.077 against 0.057 m with alignment off) and with it did not (0.059); at half noise it cut "
-        "the mission object error (0.065 against 0.087 m) but the missions ran longer; at 2x noise "
-        "over 20 seeds and at nominal over 10 it changed nothing beyond the seeds' spread, and one "
-        "nominal seed's detection error went over 0.15 m: off (docs/NOTES.md #6, session 18)")
+        "(FrameAligner._shrunk_step): confident robots' frames agree, and without it alignment "
+        "added its registrations' error. Seeds 0-4, with / without: no odometry or gyro noise, "
+        "sensors at 2x (`--preset alignment-floor`): fused anchors 0.059 / 0.077 m (alignment off "
+        "0.057), mission objects 0.092 / 0.118 (0.069); half noise: anchors 0.032 / 0.036, objects 0.065 / "
+        "0.087 (off 0.076). Nominal, 20 seeds: anchors 0.050 / 0.055, objects 0.086 / 0.093, ATE "
+        "0.140 / 0.144; 2x, 20 seeds: level (docs/NOTES.md #6, session 18)")
     align_period_s: float = Field(5.0, ge=0, description="register a sender's anchors at most this often")
     align_max_jump_m: float = Field(
         1.0, gt=0, description="largest accepted change of a correction at the overlap, per registration "

@@ -40,7 +40,7 @@ A small damping keeps a direction the overlap does not constrain (one straight w
 along it) at its prior value instead of letting it wander. A registration is accepted only
 with enough matched anchors, a high enough fitness, a low point-to-plane RMSE and a bounded
 jump from the current correction, and when both robots' pose covariances allow the offset
-and the turn it claims (FrameAligner._plausible); with cfg.align_shrink (off by default) its
+and the turn it claims (FrameAligner._plausible); with cfg.align_shrink (on by default) its
 offset at the overlap is first shrunk towards zero by what those covariances allow against the
 registration's own error (confident robots' frames agree, and a registration is off by its own
 error whatever the robots' drift); it is then blended in with gain
