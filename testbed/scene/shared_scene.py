@@ -411,25 +411,24 @@ class FrameAligner:
         if prior_cov is not None and not self._plausible(total, c, prior_cov):
             return False
         if prior_cov is not None and self.cfg.align_shrink:
-            dxy = self._shrunk_step(T0, total, c, prior_cov)
+            dxy = self._shrunk_step(T0, dxy, c, prior_cov)
         # blend part-way at the overlap: a part of the turn about c, a part of the shift there
         # (blending the parameters about the frame origin would move the overlap elsewhere)
         g = self.cfg.align_gain
         self._params[sender] = se2_params(se2_about(g * np.r_[dxy, dyaw], c) @ T0)
         return True
 
-    def _shrunk_step(self, T0: np.ndarray, total: np.ndarray, at: np.ndarray, prior_cov) -> np.ndarray:
-        """The step from the current correction T0 towards the registration's (total), at the
-        overlap `at`, with the registered offset shrunk towards zero by what the robots'
+    def _shrunk_step(self, T0: np.ndarray, dxy: np.ndarray, at: np.ndarray, prior_cov) -> np.ndarray:
+        """The registration's step dxy at the overlap `at`, with the offset it registers there
+        (the current correction T0's, off0, plus dxy) shrunk towards zero by what the robots'
         covariances allow: the two frames' offset there is about N(0, S), S both position
         covariances, and the registration measures it with error align_gate_floor_m, so its
         best estimate is S (S + floor^2 I)^-1 times the registered offset. Confident robots
         (S small) then keep their frames together instead of following registration noise."""
         S = np.asarray(prior_cov, float)[:2, :2]
         K = S @ np.linalg.inv(S + np.eye(2) * self.cfg.align_gate_floor_m ** 2)
-        src = apply_se2(np.linalg.inv(T0), at[None])[0]   # the overlap as the sender has it
-        off0, off = at - src, apply_se2(total, src[None])[0] - src
-        return K @ off - off0
+        off0 = at - apply_se2(np.linalg.inv(T0), at[None])[0]   # T0 moves the sender's overlap by this
+        return K @ (off0 + dxy) - off0
 
     def _plausible(self, T: np.ndarray, at: np.ndarray, prior_cov) -> bool:
         """Could the two frames be this far apart at the overlap `at`, and turned this much?
