@@ -4,7 +4,7 @@ import numpy as np
 import pybullet as p
 import pytest
 
-from testbed.perception import edge_data, edge_train
+from testbed.perception import edge_data, edge_train, pidinet
 from testbed.perception.edge_eval import canny_best, ods_ois
 from testbed.sim import textures
 
@@ -133,6 +133,7 @@ def test_cli_help(args):
     assert result.exit_code == 0 and "--images" in result.output
 
 
+@pytest.mark.skipif(not pidinet.bfloat16_available(), reason="this CPU cannot run oneDNN bfloat16 convolutions")
 def test_eval_scores_in_the_chosen_precision(monkeypatch, tmp_path):
     monkeypatch.setenv("TESTBED_CACHE", str(tmp_path))   # held-out images cached here
     logged = []

@@ -184,6 +184,11 @@ def test_edge_detector_matches_model_and_batches():
         detector.predict(rgb.astype(np.float32))
 
 
+needs_bfloat16 = pytest.mark.skipif(not pidinet.bfloat16_available(),
+                                    reason="this CPU cannot run oneDNN bfloat16 convolutions")
+
+
+@needs_bfloat16
 def test_bfloat16_edges_are_close_to_float32():
     """bfloat16 keeps 8 bits of mantissa: on the shipped weights and a real-looking render the
     probabilities move by about 0.01, and the edge pixels (0.5 threshold) nearly all agree."""
@@ -196,9 +201,33 @@ def test_bfloat16_edges_are_close_to_float32():
     assert got.dtype == np.float32 and got.shape == f32.shape
     assert np.abs(got - f32).max() < 0.05
     assert np.mean((got > 0.5) != (f32 > 0.5)) < 0.01
+
+
+def test_precision_names():
     assert EdgeDetector("tiny", precision="auto").precision in ("float32", "bfloat16")
     with pytest.raises(ValueError, match="precision"):
         EdgeDetector("tiny", precision="half")
+
+
+def test_without_bfloat16_auto_runs_float32_and_bfloat16_is_refused(monkeypatch, capsys, tmp_path):
+    """On a CPU without bfloat16 convolutions (no AVX512, no AVX-NE-CONVERT): auto says once that
+    it runs float32; an explicit bfloat16 is one line and exit 2, before the run folder exists."""
+    from testbed.cli.main import main
+    from testbed.config import ConfigError
+
+    monkeypatch.setattr(pidinet, "bfloat16_available", lambda: False)
+    monkeypatch.setattr(pidinet, "_said_auto", False)
+    assert pidinet.resolve_precision("auto") == "float32"
+    assert pidinet.resolve_precision("auto") == "float32"
+    assert capsys.readouterr().err.count("runs float32") == 1
+    with pytest.raises(ConfigError, match="bfloat16"):
+        EdgeDetector("tiny", precision="bfloat16")
+    out = tmp_path / "run"
+    with pytest.raises(SystemExit) as ex:
+        main(["run", "small", "--set", "perception.edge_precision=bfloat16", "--out", str(out)])
+    assert ex.value.code == 2 and not out.exists()
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "bfloat16" in err[0]
 
 
 def test_missing_shipped_weights(monkeypatch):

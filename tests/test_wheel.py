@@ -1,5 +1,6 @@
 """The wheel works installed outside the checkout: URDFs and worlds travel as package data."""
 import os
+import site
 import subprocess
 import sys
 import venv
@@ -14,8 +15,14 @@ def test_wheel_installs_and_runs_outside_checkout(tmp_path):
                     "-w", str(dist), str(REPO)], check=True)
     wheel = next(dist.glob("testbed-*.whl"))
     env_dir = tmp_path / "venv"
-    venv.EnvBuilder(system_site_packages=True, with_pip=False).create(env_dir)
+    venv.EnvBuilder(with_pip=False).create(env_dir)
     py = env_dir / "bin" / "python"
+    # the new environment sees this interpreter's packages (pybullet, torch, ...) whether this is a
+    # system Python or a virtual environment: a system-site venv would see the base interpreter's
+    # packages only. Plain path lines: the editable install's own .pth hooks there stay inactive.
+    own_site = subprocess.run([str(py), "-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])"],
+                              capture_output=True, text=True, check=True).stdout.strip()
+    Path(own_site, "_outer_site.pth").write_text("\n".join(site.getsitepackages()) + "\n")
     target = tmp_path / "site"
     subprocess.run([sys.executable, "-m", "pip", "install", "--no-deps", "-q", "--target", str(target), str(wheel)],
                    check=True)

@@ -9,6 +9,8 @@ strict=True.
 from __future__ import annotations
 
 import copy
+import functools
+import sys
 from collections.abc import Mapping
 from concurrent.futures import ThreadPoolExecutor
 from importlib.resources import as_file, files
@@ -411,6 +413,7 @@ def _keep_activation_pages() -> None:
 
 
 PRECISIONS = ("float32", "bfloat16", "auto")
+_said_auto = False
 
 
 def native_bfloat16() -> bool:
@@ -421,12 +424,48 @@ def native_bfloat16() -> bool:
         return False
 
 
+@functools.cache
+def bfloat16_available() -> bool:
+    """Whether this CPU computes the edge network's bfloat16 convolutions at all: oneDNN's bfloat16
+    path needs AVX512 (BW, VL, DQ) or AVX-NE-CONVERT and raises elsewhere. Probed with one tiny
+    convolution through the same call the network makes."""
+    conv = nn.Conv2d(3, 4, 3, padding=1).to(torch.bfloat16)
+    x = torch.zeros(1, 3, 8, 8, dtype=torch.bfloat16).to(memory_format=torch.channels_last)
+    try:
+        with torch.inference_mode():
+            _conv(conv, x, "relu")
+    except RuntimeError:
+        return False
+    return True
+
+
 def resolve_precision(precision: str) -> str:
+    """The arithmetic the edge network will run in. `auto` is bfloat16 where the CPU computes it
+    natively, else float32 (said once on stderr); an explicit bfloat16 the CPU cannot compute is a
+    ConfigError (one line, before any run starts)."""
+    global _said_auto
     if precision not in PRECISIONS:
         raise ValueError(f"edge precision must be one of {', '.join(PRECISIONS)}, not {precision!r}")
     if precision == "auto":
-        return "bfloat16" if native_bfloat16() else "float32"
+        if native_bfloat16() and bfloat16_available():
+            return "bfloat16"
+        if not _said_auto:
+            sys.stderr.write("testbed: perception.edge_precision=auto runs float32: this CPU has no native "
+                             "bfloat16\n")
+            _said_auto = True
+        return "float32"
+    if precision == "bfloat16":
+        require_bfloat16()
     return precision
+
+
+def require_bfloat16() -> None:
+    """Raise ConfigError unless this CPU computes bfloat16 convolutions."""
+    from testbed.config import ConfigError
+
+    if not bfloat16_available():
+        raise ConfigError("perception.edge_precision=bfloat16: this CPU cannot run bfloat16 convolutions "
+                          "(oneDNN needs AVX512 BW/VL/DQ or AVX-NE-CONVERT); use float32 or auto")
 
 
 # Images per forward pass are chosen so a pass holds about this many pixels (one 256 x 256 image):
@@ -445,7 +484,7 @@ class EdgeDetector:
     layer and slowed to 3x on cores shared with other processes); a single image uses
     `threads` intra-op threads.
     precision: "float32", "bfloat16" (weights and activations; the probabilities differ from
-    float32's by about 0.01, see docs/NOTES.md), or "auto": bfloat16 where the CPU computes it
+    float32's by about 0.01), or "auto": bfloat16 where the CPU computes it
     natively (oneDNN on AVX512-BF16 or AMX), else float32. `self.precision` says which it is.
     """
 
