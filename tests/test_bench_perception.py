@@ -1,5 +1,5 @@
 """`testbed bench perception`: the structure of its figures and its table (no timing
-assertions: this machine is shared), and the old `testbed bench` invocation still works."""
+assertions: this machine is shared), and the plain `testbed bench` invocation still works."""
 import json
 import subprocess
 import sys

@@ -82,9 +82,9 @@ def _wall_scene(cfg):
 
 
 def test_a_structural_update_on_the_way_is_not_sent_again():
-    """What a robot sees again while its structural update waits to go out is not news: it
-    used to become pending again and go out twice (a fifth of a mission's anchors). A
-    superseded update's anchors and cells return to pending."""
+    """What a robot sees again while its structural update waits to go out is not news: made
+    pending again it would go out twice (a fifth of a mission's anchors). A superseded
+    update's anchors and cells return to pending."""
     talker, radio, wall, points = _wall_scene(load("small", overrides=["comms.heartbeat_s=100"]))
     conf = np.linspace(0.2, 0.9, 20)
 

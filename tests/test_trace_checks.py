@@ -1,6 +1,6 @@
-"""Whole-trace checks of issue 6 (statuses never go backwards on any robot; no duplicate entity
-outlives 20 steps) on hand-made entity logs, the entity log itself, and a short episode that
-writes entities.parquet and the scene snapshots."""
+"""Whole-trace checks of the shared scene (statuses never go backwards on any robot; no
+duplicate entity outlives 20 steps) on hand-made entity logs, the entity log itself, and a
+short episode that writes entities.parquet and the scene snapshots."""
 from types import SimpleNamespace
 
 import numpy as np

@@ -30,9 +30,8 @@ class EstimationConfig(Section):
     icp_rel_sigma_xy: float = Field(0.02, gt=0, description="std of one ICP increment [m]")
     icp_sigma_follows_noise: bool = Field(
         True, description="above nominal noise (noise.scale > 1) icp_rel_sigma_xy grows with the "
-        "scale, as the depth noise behind an increment's error does; below it, it stays (the rest "
-        "of that error is the clouds' sampling). On the localize route, EKF ATE median of 5 seeds: "
-        "0.315 m against 0.326 at 2x noise (mean 0.272 against 0.344), 0.591 against 1.228 at 3x")
+        "scale, as the depth noise behind an increment's error does; on because a fixed 2 cm "
+        "over-trusts ICP at 3x noise (docs/decisions/0012-icp-sigma-follows-noise.md)")
     icp_rel_sigma_theta: float = Field(0.007, gt=0, description="std of one ICP increment [rad]")
     icp_odom_gate_k: float = Field(
         4.0, gt=0, description="reject ICP increments more than this many sigmas "
@@ -55,9 +54,8 @@ class EstimationConfig(Section):
         "of linearity > 0.9) for a heading measurement: a few, seen obliquely, can agree on "
         "a wrong direction")
     manhattan_sigma_rad: float = Field(
-        0.01, gt=0, description="std of that heading measurement: measured per frame on the localize "
-        "route, 0.53-0.54 deg at nominal noise and 0.55-0.59 at 2x, unbiased, lag-1 correlation 0.03-0.26 "
-        "(0.02 before, when a half-pixel error in the camera's cx had biased it by 0.4 deg; docs/NOTES.md #4)")
+        0.01, gt=0, description="std of that heading measurement [rad]: the measured per-frame spread "
+        "on the localize route, 0.53-0.59 deg, unbiased (docs/decisions/0009-camera-principal-point.md)")
     manhattan_max_correction_rad: float = Field(
         0.75, gt=0, le=0.785, description="a heading measurement further than this from the "
         "estimate is not used (near 45 deg, which axis the walls are becomes a guess); below "
@@ -88,13 +86,9 @@ class EstimationConfig(Section):
         5.0, gt=0, description="multiplies the odometry covariance (its systematic part is "
         "correlated over ticks)")
     heading_turn_std: float = Field(
-        0.005, ge=0, description="heading std added per sqrt(radian) turned, at nominal noise (times "
-        "noise.scale): the gyro's scale error (scale_std 0.2 %) is systematic, so a full turn leaves "
-        "0.2 % of 2 pi = 0.72 deg, while its per-tick variance summed over the ticks of the turn "
-        "claims about 0.3; 0.005 sqrt(2 pi) is that 0.72 deg. With it the missions' heading lies "
-        "inside its 95 % bound 94-97 % of the time (61-94 % at 0), and a robot that spun in the depot "
-        "no longer places its anchors as if its heading were sure; it needs the fix gate at 4.61 "
-        "(scene.relocalize_gate_chi2), or wrong fixes get through (docs/NOTES.md #4)")
+        0.005, ge=0, description="heading std added per sqrt(radian) turned [rad/sqrt(rad)], times "
+        "noise.scale: the gyro's systematic scale error (0.2 %), so a full turn adds 0.72 deg; 0 turns "
+        "it off (docs/decisions/0005-heading-turn-term.md)")
     normal_neighbours: int = Field(8, ge=3, description="neighbours for the 2D normals of the "
                                    "degeneracy test")
 

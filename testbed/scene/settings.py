@@ -9,11 +9,10 @@ class SceneConfig(Section):
         True, description="register each teammate's anchors against mine and place its reports through "
         "that frame correction; with estimated poses only (ideal perception's true poses need none)")
     align_yaw: bool = Field(
-        False, description="corrections rotate as well as shift (false, the default: shift only; the "
-        "gyro and the Manhattan heading hold every robot's yaw to about a degree, and turns fitted to "
-        "small overlaps threw far reports off: at 2x noise shift-only kept every duplicate entity "
-        "under 3 steps, where rotating corrections let one last 25)")
-    voxel_m: float = Field(0.2, gt=0, description="anchor fusion voxel")
+        False, description="frame corrections rotate as well as shift; off because the gyro and the "
+        "Manhattan heading already hold yaw to about a degree and turns fitted to small overlaps "
+        "throw far reports off (docs/decisions/0011-shift-only-alignment.md)")
+    voxel_m: float = Field(0.2, gt=0, description="anchor fusion voxel [m]")
     max_anchors: int = Field(20000, ge=100)
     object_gate_m: float = Field(1.0, gt=0, description="epsilon_o: same label within this is one object")
     object_gate_sigmas: float = Field(
@@ -32,13 +31,9 @@ class SceneConfig(Section):
     align_gain: float = Field(0.5, gt=0, le=1, description="blend of an accepted registration into the correction")
     align_shrink: bool = Field(
         True, description="shrink a registered frame offset towards zero by both robots' position "
-        "covariances against the registration error (align_gate_floor_m) before blending it in "
-        "(FrameAligner._shrunk_step): confident robots' frames agree, and without it alignment "
-        "added its registrations' error. Seeds 0-4, with / without: no odometry or gyro noise, "
-        "sensors at 2x (`--preset alignment-floor`): fused anchors 0.059 / 0.077 m (alignment off "
-        "0.057), mission objects 0.092 / 0.118 (0.069); half noise: anchors 0.032 / 0.036, objects 0.065 / "
-        "0.087 (off 0.076). Nominal, 20 seeds: anchors 0.050 / 0.055, objects 0.086 / 0.093, ATE "
-        "0.140 / 0.144; 2x, 20 seeds: level (docs/NOTES.md #6, session 18)")
+        "covariances against the registration error (align_gate_floor_m) before blending it in; on "
+        "because confident robots' frames already agree and alignment would otherwise add its "
+        "registrations' error (docs/decisions/0007-alignment-shrink.md)")
     align_period_s: float = Field(5.0, ge=0, description="register a sender's anchors at most this often")
     align_max_jump_m: float = Field(
         1.0, gt=0, description="largest accepted change of a correction at the overlap, per registration "
@@ -69,36 +64,31 @@ class SceneConfig(Section):
         "fixes), each by its share of the shift: its position variance when it placed them over "
         "its variance just before the fix (the error of a random walk, given where it ended)")
     relocalize_gate_chi2: float = Field(
-        4.61, gt=0, description="refuse a registration whose shift is further than this (squared "
-        "Mahalanobis) from zero under my position covariance plus the fix's own (chi2 2 dof: 4.61 is "
-        "90 %, 9.21 99 %). Rack uprights repeat along an aisle: a view registers onto well-placed "
-        "references 0.6-0.9 m off along it, and with the heading's turn term (estimation."
-        "heading_turn_std) such shifts passed 9.21; at nominal noise, ten seeds, 4.61 refused them "
-        "(seeds 5 and 8: ATE 0.155 and 0.228 m against 0.309 and 0.332 at 9.21, the worst fix 0.12 and "
-        "0.39 m off against 0.78 and 0.86) and kept the good fixes (docs/NOTES.md #4)")
+        4.61, gt=0, description="refuse a position fix whose shift is further than this (squared "
+        "Mahalanobis, chi2 2 dof; 4.61 is 90 %) under my position covariance plus the fix's own: it "
+        "lies between the good fixes and the one-period-off fits of repeating rack uprights "
+        "(docs/decisions/0006-position-fix-gate.md)")
     relocalize_period_s: float = Field(1.0, ge=0, description="try a position fix at most this often")
     relocalize_confirm_s: float = Field(
         3.0, gt=0, description="a registration becomes a fix when the next, at most this much later, agrees")
     relocalize_agree_m: float = Field(0.15, gt=0, description="within this of each other")
     relocalize_far_shift_m: float = Field(
-        0.3, gt=0, description="a registration that moves me further than this must fit better: "
-        "repeating structure fits a view well at a wrong offset (docs/NOTES.md #6)")
+        0.3, gt=0, description="a registration that moves me further than this [m] must fit better "
+        "(relocalize_far_fitness): repeating structure fits a view well at a wrong offset; 0.3 m is "
+        "the good fixes' 90th percentile shift")
     relocalize_far_fitness: float = Field(
-        0.8, ge=0, le=1, description="the fitness such a registration needs (0.6, every registration's "
-        "minimum MIN_FITNESS, turns the rule off). At 2x noise, 10 seeds: fused anchors 0.111 against "
-        "0.127 m off, 4 against 8 missions with a fix over 0.4 m wrong; at nominal noise the same "
-        "detection error over 10 seeds (docs/NOTES.md #6)")
+        0.8, ge=0, le=1, description="the fitness (0-1) such a far registration needs; 0.6, every "
+        "registration's minimum, turns the rule off; 0.8 halves the missions with a fix over 0.4 m "
+        "wrong at 2x noise (docs/decisions/0010-far-shift-fitness.md)")
     relocalize_min_std_m: float = Field(
-        0.2, ge=0, description="try only when my position std (worst direction) is at least this "
-        "(0.3 at 2x noise: fused anchors 0.228 against 0.189 m, 10 seeds; see docs/NOTES.md)")
+        0.2, ge=0, description="try a position fix only when my position std (worst direction) is at "
+        "least this [m]; 0.3 waited too long and gave worse fused anchors at 2x noise")
     relocalize_ref_ratio: float = Field(
         0.25, gt=0, le=1, description="use references placed with at most this share of my position "
         "variance (0.25: half my std)")
     relocalize_ref_max_std_m: float = Field(
         0.15, gt=0, description="and only references placed with a position std of at most this")
     relocalize_sigma_m: float = Field(
-        0.15, gt=0, description="std added to the references' placement std: registration error and "
-        "both robots' heading errors times range (at 2x noise fixes were 0.05-0.1 m off the truth, "
-        "some 0.4-0.5 m). 0.1 gave worse anchors, objects and ATE than 0.15 at 2x "
-        "noise, and 0.05 made robots confident on wrong fixes. (A robot that has taken a fix never "
-        "places references, whatever its covariance: its headers carry its sum of fixes.)")
+        0.15, gt=0, description="std added to the references' placement std [m]: registration error "
+        "and both robots' heading errors times range; 0.1 gave worse anchors, objects and ATE at 2x "
+        "noise and 0.05 made robots confident on wrong fixes")

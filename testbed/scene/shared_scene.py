@@ -520,7 +520,7 @@ class SharedScene:
         (_own) stays as it was placed. Moving it too, with my frame corrections of teammates,
         changes every later registration and so what teammates' reports feed to planning;
         at 2x noise (seeds 0-4) that was no better than moving nothing, where moving the
-        fused map alone, which changes no decision, cut its error (docs/NOTES.md, session 10)."""
+        fused map alone, which changes no decision, cuts its error."""
         if self._fixes_move_map:
             self._all.move(shift_xy, position_variance(cov_before))
 

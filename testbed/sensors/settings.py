@@ -63,8 +63,8 @@ class NoiseConfig(Section):
     random error a few percent. The alphas apply per control tick (10 Hz), so they are much
     smaller than Nav2's 0.2 defaults, which are per filter update and deliberately inflated.
     On the warehouse route this gives about 2 % drift of distance driven (1.4-4 m ATE over
-    115 m); the earlier values (alpha 0.02/0.005/0.02/0.005, 0.5 % radius and 1 % track
-    mismatch) gave 6-12 %, which is an uncalibrated robot."""
+    115 m); alphas of 0.02/0.005/0.02/0.005 with 0.5 % radius and 1 % track mismatch give
+    6-12 %, which is an uncalibrated robot."""
     scale: float = Field(1.0, ge=0, description="multiplies every odometry and sensor noise term")
     alpha: tuple[float, float, float, float] = Field(
         (0.01, 0.001, 0.01, 0.001),

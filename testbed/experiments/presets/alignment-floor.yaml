@@ -2,7 +2,7 @@
 # (the depth and RGB noise stay at twice nominal), so what pose error is left comes from
 # KISS-ICP and the filter on noisy depth. The gap between the alignment preset's aligned arm
 # and this one's is all that better cooperative localization could still win at 2x noise
-# (docs/NOTES.md, issue 6).
+# (docs/decisions/0007-alignment-shrink.md).
 name: alignment-floor
 world: warehouse
 base: {mode: semantic, run.robots: 4, noise.scale: 2.0, run.max_steps: 300,

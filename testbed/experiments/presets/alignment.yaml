@@ -4,7 +4,7 @@
 # over seeds) between the two arms: `testbed report` on the sweep folder tabulates them.
 # 300 steps: the scene is scored where it stands then, whether or not the mission is done.
 # Any change moves every run (who goes where follows what each robot believes), so five
-# seeds barely separate 10 % effects: add `--seeds 10` or more (docs/NOTES.md, issue 6).
+# seeds barely separate 10 % effects: add `--seeds 10` or more (docs/benchmarks.md).
 name: alignment
 world: warehouse
 base: {mode: semantic, run.robots: 4, noise.scale: 2.0, run.max_steps: 300}
