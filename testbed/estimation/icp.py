@@ -20,11 +20,10 @@ KISS-ICP is LiDAR odometry; on a depth camera it needs help:
 The filter's ICP measurement is the increment between frames (`icp_update: relative`, the
 default, by stochastic cloning): with the heading held by the Manhattan measurement, the
 increments are both more accurate and honest than the absolute ICP pose. That pose is measured
-against KISS-ICP's local map, which drifts with the robot, so fusing it as independent made
-the filter's covariance shrink to ICP's 5 cm while it was metres off. `icp_update: absolute`
-(the better choice without the Manhattan heading) stays for comparison; it moves the ICP frame onto
-the filter after icp_reanchor_after gated frames in a row (once ICP has slipped, the gate would
-otherwise reject it for good). Above nominal noise an increment's std grows with noise.scale
+against KISS-ICP's local map, which drifts with the robot, so fusing it as independent makes
+the filter's covariance shrink to ICP's 5 cm while it is metres off. `icp_update: absolute`
+stays for comparison; it moves the ICP frame onto the filter after icp_reanchor_after gated
+frames in a row (once ICP has slipped, the gate would otherwise reject it for good). Above nominal noise an increment's std grows with noise.scale
 (EstimationConfig.for_noise).
 """
 from __future__ import annotations
