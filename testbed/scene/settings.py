@@ -13,8 +13,10 @@ class SceneConfig(Section):
         "Manhattan heading already hold yaw to about a degree and turns fitted to small overlaps "
         "throw far reports off (docs/decisions/0011-shift-only-alignment.md)")
     voxel_m: float = Field(0.2, gt=0, description="anchor fusion voxel [m]")
-    max_anchors: int = Field(20000, ge=100)
-    object_gate_m: float = Field(1.0, gt=0, description="epsilon_o: same label within this is one object")
+    max_anchors: int = Field(
+        20000, ge=100, description="most fused anchor voxels a robot keeps; the least confident go "
+        "first, which cleans the map (uncapped maps score worse)")
+    object_gate_m: float = Field(1.0, gt=0, description="epsilon_o: same label within this is one object [m]")
     object_gate_sigmas: float = Field(
         2.0, ge=0, description="between entities first placed by different robots, the gate widens to "
         "this many combined position sigmas (each includes its observer's pose uncertainty), or of the "
@@ -25,16 +27,16 @@ class SceneConfig(Section):
     sighting_max_heading_spread_m: float = Field(
         0.5, gt=0, description="an own detection is not fused (nor any box judged absent) when its "
         "range times the heading std exceeds this [m]: how far a heading correction could move it")
-    edge_cell_m: float = Field(0.05, gt=0, description="cell of the shared BEV edge layer")
+    edge_cell_m: float = Field(0.05, gt=0, description="cell of the shared BEV edge layer [m]")
     align_min_overlap: int = Field(40, ge=3, description="matched anchors needed to accept a frame correction")
-    align_max_rmse_m: float = Field(0.08, gt=0, description="max point-to-plane RMSE of an accepted registration")
+    align_max_rmse_m: float = Field(0.08, gt=0, description="max point-to-plane RMSE of an accepted registration [m]")
     align_gain: float = Field(0.5, gt=0, le=1, description="blend of an accepted registration into the correction")
     align_shrink: bool = Field(
         True, description="shrink a registered frame offset towards zero by both robots' position "
         "covariances against the registration error (align_gate_floor_m) before blending it in; on "
         "because confident robots' frames already agree and alignment would otherwise add its "
         "registrations' error (docs/decisions/0007-alignment-shrink.md)")
-    align_period_s: float = Field(5.0, ge=0, description="register a sender's anchors at most this often")
+    align_period_s: float = Field(5.0, ge=0, description="register a sender's anchors at most this often [s]")
     align_max_jump_m: float = Field(
         1.0, gt=0, description="largest accepted change of a correction at the overlap, per registration "
         "(a correction is tracked from the start, when all frames agree; 0.3 kept ideal-mode corrections "
@@ -47,10 +49,11 @@ class SceneConfig(Section):
         "than this (squared Mahalanobis, chi2 2 dof 99 %) from zero under both robots' position "
         "covariances (the sender's header and mine: all frames agree at the start); 0 turns it off")
     align_gate_floor_m: float = Field(
-        0.1, gt=0, description="std added to that covariance: registration error and the time between "
+        0.1, gt=0, description="std added to that covariance [m]: registration error and the time between "
         "the two robots' views of the overlap")
     align_gate_floor_rad: float = Field(
-        0.02, gt=0, description="std added to both heading variances in the gate on a correction's turn")
+        0.02, gt=0, description="std added to both heading variances in the gate on a correction's "
+        "turn [rad]")
     relocalize: bool = Field(
         True, description="with align on (semantic mode, estimated poses): fix my own position by "
         "registering my current anchors against teammates' anchors placed with a much smaller pose "
@@ -68,10 +71,12 @@ class SceneConfig(Section):
         "Mahalanobis, chi2 2 dof; 4.61 is 90 %) under my position covariance plus the fix's own: it "
         "lies between the good fixes and the one-period-off fits of repeating rack uprights "
         "(docs/decisions/0006-position-fix-gate.md)")
-    relocalize_period_s: float = Field(1.0, ge=0, description="try a position fix at most this often")
+    relocalize_period_s: float = Field(1.0, ge=0, description="try a position fix at most this often [s]")
     relocalize_confirm_s: float = Field(
-        3.0, gt=0, description="a registration becomes a fix when the next, at most this much later, agrees")
-    relocalize_agree_m: float = Field(0.15, gt=0, description="within this of each other")
+        3.0, gt=0, description="a registration becomes a fix when the next, at most this much later "
+        "[s], agrees")
+    relocalize_agree_m: float = Field(
+        0.15, gt=0, description="within this of each other [m]; 0.1 gave worse fused anchors at 2x noise")
     relocalize_far_shift_m: float = Field(
         0.3, gt=0, description="a registration that moves me further than this [m] must fit better "
         "(relocalize_far_fitness): repeating structure fits a view well at a wrong offset; 0.3 m is "
@@ -87,7 +92,8 @@ class SceneConfig(Section):
         0.25, gt=0, le=1, description="use references placed with at most this share of my position "
         "variance (0.25: half my std)")
     relocalize_ref_max_std_m: float = Field(
-        0.15, gt=0, description="and only references placed with a position std of at most this")
+        0.15, gt=0, description="and only references placed with a position std of at most this [m]; 0.3 "
+        "gave no gain and a worse ATE at 2x noise")
     relocalize_sigma_m: float = Field(
         0.15, gt=0, description="std added to the references' placement std [m]: registration error "
         "and both robots' heading errors times range; 0.1 gave worse anchors, objects and ATE at 2x "
