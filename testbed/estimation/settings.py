@@ -11,12 +11,12 @@ class EstimationConfig(Section):
     icp_max_range_m: float = Field(8.0, gt=0)
     icp_min_range_m: float = Field(0.3, ge=0)
     icp_voxel_m: float = Field(0.1, gt=0)
-    floor_cut_m: float = Field(0.08, ge=0, description="drop points below this height (robot frame)")
+    floor_cut_m: float = Field(0.08, ge=0, description="drop points below this height, robot frame [m]")
     floor_cut_slope: float = Field(
         0.0, ge=0, description="the floor cut rises by this much per metre of range [m/m]")
     floor_level: bool = Field(True, description="level each cloud on its floor plane first "
                               "(the base pitches on its casters)")
-    ceiling_cut_m: float = Field(2.0, gt=0, description="drop points above this height")
+    ceiling_cut_m: float = Field(2.0, gt=0, description="drop points above this height [m]")
     min_points: int = Field(150, ge=3, description="fewer points: registration is degenerate")
     gate_chi2: float = Field(11.34, gt=0, description="Mahalanobis gate, chi2 3 dof 99%")
     icp_sigma_xy: float = Field(0.05, gt=0)
@@ -57,8 +57,8 @@ class EstimationConfig(Section):
         0.01, gt=0, description="std of that heading measurement [rad]: the measured per-frame spread "
         "on the localize route, 0.53-0.59 deg, unbiased (docs/decisions/0009-camera-principal-point.md)")
     manhattan_max_correction_rad: float = Field(
-        0.75, gt=0, le=0.785, description="a heading measurement further than this from the "
-        "estimate is not used (near 45 deg, which axis the walls are becomes a guess); below "
+        0.75, gt=0, le=0.785, description="a heading measurement further than this [rad] from "
+        "the estimate is not used (near 45 deg, which axis the walls are becomes a guess); below "
         "45 deg the nearest axis is the right one, and a teammate's shove in the depot was "
         "measured to leave a 39 deg error")
     manhattan_confirm_frames: int = Field(
@@ -66,7 +66,7 @@ class EstimationConfig(Section):
         "that agree with each other on the axes: the filter's heading is off, and its "
         "variance is widened to take the correction")
     manhattan_confirm_tol_rad: float = Field(
-        0.035, gt=0, description="those frames agree when each is within this of their mean")
+        0.035, gt=0, description="those frames agree when each is within this of their mean [rad]")
     icp_planar: bool = Field(True, description="project each ICP pose to SE2 (x, y, yaw)")
     icp_initial_threshold_m: float = Field(0.5, gt=0,
                                            description="KISS-ICP adaptive threshold start")
