@@ -7,6 +7,8 @@ from pathlib import Path
 
 import click
 
+from testbed.cli.options import BadInput, FiniteFloatRange
+
 TRAIN_SEED = 0
 EVAL_SEED = 1_000_003   # keep equal to testbed.perception.edge_train.EVAL_SEED
 
@@ -20,7 +22,7 @@ def edges():
 @click.option("--images", default=2000, show_default=True, type=click.IntRange(2),
               help="training images to generate (cached)")
 @click.option("--seed", default=TRAIN_SEED, show_default=True, type=int, help="training-data seed")
-@click.option("--minutes", default=14.0, show_default=True, type=click.FloatRange(0, min_open=True),
+@click.option("--minutes", default=14.0, show_default=True, type=FiniteFloatRange(0, min_open=True),
               help="wall-clock budget of the optimisation loop")
 @click.option("--out", type=click.Path(dir_okay=False), default=None,
               help="weights file [default: the shipped testbed/data/pidinet_tiny_sim.pt]")
@@ -74,6 +76,34 @@ def variant_of_checkpoint(path: str) -> str | None:
     return v if v in VARIANTS else None
 
 
+def check_image(path: str) -> None:
+    """An image file PIL can decode (header and data), else a one-line ClickException."""
+    from PIL import Image
+
+    try:
+        with Image.open(path) as im:
+            im.load()
+    except (OSError, SyntaxError, ValueError, Image.DecompressionBombError) as e:
+        raise BadInput(f"{path} is not a readable image: {' '.join(str(e).split())[:120]}") from None
+
+
+def read_checkpoint(path: str) -> dict:
+    """The state dict in a weights file, else a one-line ClickException (not a torch file,
+    truncated, or holding something other than a mapping of tensors)."""
+    import pickle
+    import zipfile
+
+    from testbed.perception.pidinet import read_state_dict
+
+    try:
+        return read_state_dict(path)
+    except (pickle.UnpicklingError, EOFError, RuntimeError, ValueError, OSError, zipfile.BadZipFile,
+            AttributeError, TypeError, KeyError) as e:
+        # torch's unpickling errors run over many lines of advice: name the kind only
+        reason = type(e).__name__ if isinstance(e, pickle.UnpicklingError) else " ".join(str(e).split())[:120]
+        raise BadInput(f"{path} is not a PyTorch weights file ({reason or type(e).__name__})") from None
+
+
 @edges.command()
 @click.argument("images", nargs=-1, required=True, type=click.Path(exists=True, dir_okay=False))
 @click.option("--checkpoint", type=click.Path(exists=True, dir_okay=False), default=None,
@@ -88,20 +118,24 @@ def predict(images, checkpoint, variant, out):
     import numpy as np
     from PIL import Image
 
+    from testbed import preflight
     from testbed.perception.pidinet import MissingWeightsError, load_pidinet, official_edge_map
 
     names = [Path(p).stem + ".png" for p in images]
     if len(set(names)) < len(names):
         raise click.UsageError("two images share a file name: their edge maps would overwrite each other")
+    for path in images:
+        check_image(path)
+    preflight.check_out_dir(out)
     variant = variant or (variant_of_checkpoint(checkpoint) if checkpoint else None) or "tiny"
     try:
-        model = load_pidinet(variant, checkpoint)
+        model = load_pidinet(variant, read_checkpoint(checkpoint) if checkpoint else None)
     except MissingWeightsError as e:
         raise click.ClickException(str(e)) from None
     except RuntimeError as e:   # load_state_dict(strict=True): keys or shapes of another variant
         detail = str(e).splitlines()[1].strip()[:120] if "\n" in str(e) else str(e)[:120]
-        raise click.ClickException(f"{checkpoint} does not load into PiDiNet {variant} (wrong --variant?): "
-                                   f"{detail}") from None
+        raise BadInput(f"{checkpoint} does not load into PiDiNet {variant} (wrong --variant?): "
+                       f"{detail}") from None
     Path(out).mkdir(parents=True, exist_ok=True)
     for path, name in zip(images, names):
         with Image.open(path) as im:   # as the official loader: PIL, converted to RGB

@@ -173,9 +173,12 @@ def sweep(spec, preset, out, workers, executor, address, seeds, allow_other_code
 @click.option("--out", type=click.Path(), default=None, help="report folder (default DIR/report of the first DIR)")
 def report(dirs, out):
     """Write an HTML report of run and sweep folders."""
+    from testbed import preflight
     from testbed.report.html import build
 
-    click.echo(build(list(dirs), Path(out or Path(dirs[0]) / "report")))
+    out = Path(out or Path(dirs[0]) / "report")
+    preflight.check_out_dir(out)
+    click.echo(build(list(dirs), out))
 
 
 @cli.command()

@@ -4,6 +4,7 @@ error line (ConfigError) for anything a user can get wrong."""
 from __future__ import annotations
 
 import copy
+import math
 from pathlib import Path
 from typing import Any, Literal
 
@@ -23,6 +24,14 @@ MODES = ("semantic", "raw", "oracle", "none")
 
 class ConfigError(ValueError):
     """A user-facing configuration problem; its message is one line."""
+
+
+# Bounds that keep an episode's memory and time finite; generous for real use.
+MAX_WORLD_SIDE_M = 200.0     # every robot holds planning and edge grids spanning the world
+MAX_GRID_CELLS = 20_000_000  # cells of one such grid (a float32 grid this size is 80 MB per robot)
+MAX_PHYSICS_HZ = 2000.0      # each simulated second costs this many PyBullet steps
+MAX_STEP_S = 60.0            # one decision step; its physics substeps grow with it
+MAX_EDGE_GRID = 4096         # edge masks are edge_grid x edge_grid per image
 
 
 class Box(Section):
@@ -87,6 +96,12 @@ class RatesConfig(Section):
 
     @model_validator(mode="after")
     def _consistent(self):
+        if self.physics_hz > MAX_PHYSICS_HZ:
+            raise ValueError(f"physics_hz at most {MAX_PHYSICS_HZ:g} (each simulated second costs "
+                             "physics_hz physics steps)")
+        if self.step_s > MAX_STEP_S:
+            raise ValueError(f"step_s at most {MAX_STEP_S:g} s (each step runs step_s x physics_hz "
+                             "physics steps before the robots decide again)")
         if self.control_hz > self.physics_hz:
             raise ValueError("control_hz must not exceed physics_hz")
         if self.control_hz * self.step_s < 1 - 1e-9:
@@ -115,6 +130,9 @@ class WorldConfig(Section):
         w, h = self.size
         if w <= 0 or h <= 0:
             raise ValueError("size must be positive")
+        if max(w, h) > MAX_WORLD_SIDE_M:
+            raise ValueError(f"size at most {MAX_WORLD_SIDE_M:g} m a side (every robot keeps grids "
+                             "spanning the world in memory)")
         x0, y0, x1, y1 = self.depot
         if not (0 <= x0 < x1 <= w and 0 <= y0 < y1 <= h):
             raise ValueError("depot must lie inside the boundary")
@@ -187,7 +205,22 @@ class Config(Section):
             raise ValueError(f"{self.run.robots} robots but only {len(self.world.starts)} start poses")
         if self.run.snapshot_every and self.run.snapshot_robot >= self.run.robots:
             raise ValueError(f"run.snapshot_robot={self.run.snapshot_robot} but only {self.run.robots} robots")
+        self._grids_bounded()
         return self
+
+    def _grids_bounded(self) -> None:
+        """World-spanning grids (planning, shared edge layer) and the edge mask stay in memory."""
+        w, h = self.world.size
+        # the shared edge layer reaches 1 m beyond the boundary (scene.shared_scene.EDGE_MARGIN_M)
+        for key, cell, margin in (("coordination.grid_cell_m", self.coordination.grid_cell_m, 0.0),
+                                  ("scene.edge_cell_m", self.scene.edge_cell_m, 1.0)):
+            cells = math.ceil((w + 2 * margin) / cell) * math.ceil((h + 2 * margin) / cell)
+            if cells > MAX_GRID_CELLS:
+                raise ValueError(f"{key}={cell:g} gives {cells:.3g} cells over a {w:g} x {h:g} m world, "
+                                 f"at most {MAX_GRID_CELLS:.3g} (every robot keeps this grid in memory)")
+        if self.perception.edge_grid > MAX_EDGE_GRID:
+            raise ValueError(f"perception.edge_grid at most {MAX_EDGE_GRID} (each image's edge mask "
+                             "is edge_grid x edge_grid cells)")
 
 
 # ---------------------------------------------------------------- loading and overrides
@@ -285,7 +318,12 @@ def load(world: str, config_files: list[str] = (), overrides: list[str] | dict =
     """World name or path, then partial YAML layers, then --set overrides, then run keys."""
     from testbed.worlds_index import world_path
 
-    data = read_yaml(world_path(world))
+    path = world_path(world)
+    data = read_yaml(path)
+    if not data:
+        raise ConfigError(f"{path}: the world file is empty")
+    if not isinstance(data.get("world"), dict):
+        raise ConfigError(f"{path}: a world file needs a 'world:' mapping (size, depot, obstacles)")
     for f in config_files:
         data = merge(data, read_yaml(Path(f)))
     data = apply_overrides(data, overrides)

@@ -34,7 +34,10 @@ def write_logs(result, out: Path) -> list[str]:
 
 
 def run_to_dir(cfg: Config, out: Path, progress=None, plot: bool = True) -> dict:
+    from testbed import preflight
     from testbed.sim.quiet import quiet_stdout
+
+    preflight.check_run(cfg, out)   # a world or folder it cannot use fails before anything is written
 
     with quiet_stdout():  # pybullet prints its build time on import
         from testbed.episode import Episode

@@ -27,10 +27,12 @@ def flatten(d: dict, prefix: str = "") -> dict[str, Any]:
 
 
 def read_json(path: Path) -> dict | None:
+    """The JSON object in path; None when it is missing, unreadable, truncated or not an object."""
     try:
-        return json.loads(Path(path).read_text())
-    except (FileNotFoundError, json.JSONDecodeError):
+        data = json.loads(Path(path).read_text())
+    except (OSError, ValueError):   # ValueError: bad JSON or bytes that are not UTF-8
         return None
+    return data if isinstance(data, dict) else None
 
 
 def write_json(path: Path, data: dict) -> None:
@@ -44,8 +46,9 @@ def write_atomic(path: Path, data: str | bytes) -> None:
 
 
 def run_status(run_dir: Path) -> str:
-    """ok (metrics.json written last, so the run finished), failed, or pending."""
-    if (run_dir / "metrics.json").is_file():
+    """ok (metrics.json written last, so the run finished), failed, or pending; a metrics.json
+    that does not parse (truncated, overwritten) is not a finished run."""
+    if read_json(run_dir / "metrics.json") is not None:
         return "ok"
     return "failed" if (run_dir / FAILED).is_file() else "pending"
 

@@ -187,12 +187,14 @@ def points(spec: Spec) -> list[Point]:
 
 
 def check(spec: Spec) -> list[Point]:
-    """Load every run's config before anything runs: a bad key or value fails the whole sweep
-    with one line naming it."""
+    """Load every run's config and check the world it builds before anything runs: a bad key,
+    value or world fails the whole sweep with one line naming it."""
+    from testbed import preflight
+
     pts = points(spec)
     for p in pts:
         try:
-            config.load(spec.world_path, overrides=p.params)
+            preflight.check_world(config.load(spec.world_path, overrides=p.params))
         except ConfigError as e:
             raise ConfigError(f"sweep {spec.name} ({p.label}): {e}") from None
     return pts
@@ -384,7 +386,10 @@ def run_sweep(spec: Spec, out: str | Path, workers: int | None = None, executor:
     A folder whose finished runs were made by other code is refused unless allow_other_code."""
     if executor not in EXECUTORS:
         raise ConfigError(f"unknown executor '{executor}' (expected {', '.join(EXECUTORS)})")
+    from testbed import preflight
+
     pts = check(spec)
+    preflight.check_out_dir(out)
     out = Path(out).resolve()
     fingerprint = code_fingerprint(spec.world_path)
     _check_same_code(out, fingerprint, allow_other_code)

@@ -46,14 +46,32 @@ def _fill(row: dict, run_dir: Path, keys: dict[str, str]) -> dict:
     return {**row, "run_dir": str(run_dir)}
 
 
+def _readable_run(d: Path) -> Path:
+    """A run folder named on the command line whose metrics.json does not parse is refused."""
+    metrics = d / "metrics.json"
+    if metrics.exists() and read_json(metrics) is None:
+        raise ConfigError(f"{metrics}: unreadable (truncated or not a JSON object): the run is unfinished")
+    return d
+
+
+def _table_rows(path: Path) -> list[dict]:
+    try:
+        rows = read_table(path)
+    except (OSError, ValueError) as e:   # pyarrow: ArrowInvalid (a ValueError) or OSError
+        raise ConfigError(f"{path}: unreadable Parquet table ({' '.join(str(e).split())[:100]})") from None
+    if any(r.get("id") is None for r in rows):
+        raise ConfigError(f"{path}: not a sweep's results table (a row has no id)")
+    return rows
+
+
 def load_rows(dirs: list[str | Path]) -> tuple[list[dict], list[dict]]:
     """Rows (one per run, with run_dir) and the inputs they came from."""
     rows, sources, seen = [], [], set()
     for d in map(Path, dirs):
         if _is_run(d):
-            found = [(read_run(d), d)]
+            found = [(read_run(_readable_run(d)), d)]
         elif (d / "results.parquet").is_file():
-            found = [(r, d / "runs" / str(r["id"])) for r in read_table(d / "results.parquet")]
+            found = [(r, d / "runs" / str(r["id"])) for r in _table_rows(d / "results.parquet")]
         elif (d / "runs").is_dir():
             found = [(read_run(r), r) for r in sorted((d / "runs").iterdir()) if r.is_dir()]
         else:

@@ -1,0 +1,93 @@
+"""Checks made before a command writes anything: the world a configuration builds (start
+poses, target placement, model and robot files) and the output folder. Cheap: the layout is
+generated with numpy only, files are looked up and parsed, no simulator starts."""
+from __future__ import annotations
+
+import os
+import tempfile
+import xml.etree.ElementTree as ET
+from pathlib import Path
+
+import numpy as np
+
+from testbed.config import Config, ConfigError
+
+MODEL_SUFFIXES = (".urdf", ".sdf")
+
+
+def world_rng(seed: int) -> np.random.Generator:
+    """The world's generator as an episode draws it (testbed.episode.Seeds.split: the first of
+    four children of the run seed), so the layout checked here is the one the run builds."""
+    return np.random.default_rng(np.random.SeedSequence(seed).spawn(4)[0])
+
+
+def check_world(cfg: Config) -> None:
+    """The layout (start poses clear of obstacles, targets placeable), the models' files and the
+    robot's URDF with the wheel joints it names. Raises ConfigError."""
+    from testbed.assets import urdf_path
+    from testbed.sim.layout import generate
+
+    generate(cfg.world, cfg.run.robots, world_rng(cfg.run.seed))
+    for i, m in enumerate(cfg.world.models):
+        try:
+            path = urdf_path(m.path)
+        except ConfigError:
+            raise ConfigError(f"world.models.{i}.path: no such file or pybullet_data model: {m.path}") from None
+        if not path.endswith(MODEL_SUFFIXES):
+            raise ConfigError(f"world.models.{i}.path: {m.path} is neither a URDF nor an SDF file")
+    check_robot_urdf(cfg)
+
+
+def check_robot_urdf(cfg: Config) -> None:
+    from testbed.assets import urdf_path
+
+    spec = cfg.robot
+    try:
+        path = urdf_path(spec.urdf)
+    except ConfigError:
+        raise ConfigError(f"robot.urdf: no such file: {spec.urdf}") from None
+    try:
+        root = ET.parse(path).getroot()
+    except (ET.ParseError, OSError) as e:
+        raise ConfigError(f"robot.urdf: {spec.urdf} is not a readable URDF: {e}") from None
+    joints = {j.get("name") for j in root.iter("joint")}
+    missing = [j for j in spec.left_wheels + spec.right_wheels if j not in joints]
+    if missing:
+        raise ConfigError(f"robot URDF {spec.urdf} has no joint named {missing[0]}")
+
+
+def _existing_ancestor(path: Path) -> Path:
+    p = path
+    while not p.exists() and p.parent != p:
+        p = p.parent
+    return p
+
+
+def _can_create_in(folder: Path) -> bool:
+    """os.access alone is not enough (root, read-only or immutable file systems, ACLs): make
+    and remove an empty folder there."""
+    if not os.access(folder, os.W_OK | os.X_OK):
+        return False
+    try:
+        os.rmdir(tempfile.mkdtemp(prefix=".testbed-probe-", dir=folder))
+    except OSError:
+        return False
+    return True
+
+
+def check_out_dir(path: str | Path, option: str = "--out") -> None:
+    """The output folder can be made (or exists as a folder) and written to. Raises ConfigError."""
+    path = Path(path)
+    if path.exists() and not path.is_dir():
+        raise ConfigError(f"{option} {path}: exists and is not a folder")
+    base = _existing_ancestor(path.absolute())
+    if not base.is_dir():
+        raise ConfigError(f"{option} {path}: {base} is a file, not a folder")
+    if not _can_create_in(base):
+        raise ConfigError(f"{option} {path}: cannot write in {base} (permission denied)")
+
+
+def check_run(cfg: Config, out: str | Path) -> None:
+    """Everything a run checks before it writes config.yaml into out."""
+    check_world(cfg)
+    check_out_dir(out)
