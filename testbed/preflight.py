@@ -22,12 +22,19 @@ def world_rng(seed: int) -> np.random.Generator:
 
 
 def check_world(cfg: Config) -> None:
-    """The layout (start poses clear of obstacles, targets placeable), the models' files and the
-    robot's URDF with the wheel joints it names. Raises ConfigError."""
-    from testbed.assets import urdf_path
+    """The layout the run's seed gives (start poses clear of obstacles, targets placeable) and
+    the files it loads. Raises ConfigError."""
     from testbed.sim.layout import generate
 
+    check_files(cfg)
     generate(cfg.world, cfg.run.robots, world_rng(cfg.run.seed))
+
+
+def check_files(cfg: Config) -> None:
+    """The models' files and the robot's URDF with the wheel joints it names (the same for every
+    seed). Raises ConfigError."""
+    from testbed.assets import urdf_path
+
     for i, m in enumerate(cfg.world.models):
         try:
             path = urdf_path(m.path)

@@ -57,7 +57,8 @@ def inputs(tmp_path, monkeypatch):
     e.spec = tmp_path / "spec.yaml"
     e.spec.write_text(yaml.safe_dump(SMALL_SPEC))
     for name, base in {"spec_inf": {"rates.step_s": float("inf")},
-                       "spec_shelf": {"world.starts": [{"x": 5.75, "y": 4.8}, {"x": 1.5, "y": 6.5}]},
+                       "spec_urdf": {"robot.urdf": "/nonexistent/bot.urdf"},
+                       "spec_model": {"world.models": [{"path": "no_such_model.urdf", "x": 5, "y": 2}]},
                        "spec_size": {"world.size": [1e6, 1e6]}}.items():
         (tmp_path / f"{name}.yaml").write_text(yaml.safe_dump({**SMALL_SPEC, "base": {**SMALL_SPEC["base"], **base}}))
     (tmp_path / "spec_empty.yaml").write_text("")
@@ -168,7 +169,8 @@ CASES = {
     "sweep --out below a file": _sweep(out=lambda e: e.below_file),
     "sweep --out unwritable folder": _sweep(out=lambda e: e.locked_out),
     "sweep base step_s inf": _sweep("spec_inf.yaml"),
-    "sweep start pose inside a shelf": _sweep("spec_shelf.yaml"),
+    "sweep missing robot.urdf": _sweep("spec_urdf.yaml"),
+    "sweep missing world.models path": _sweep("spec_model.yaml"),
     "sweep world.size 1e6": _sweep("spec_size.yaml"),
     "sweep empty spec": _sweep("spec_empty.yaml"),
     "sweep unknown preset": lambda e: ["sweep", "--preset", "no-such-preset", "--out", e.out],

@@ -187,14 +187,15 @@ def points(spec: Spec) -> list[Point]:
 
 
 def check(spec: Spec) -> list[Point]:
-    """Load every run's config and check the world it builds before anything runs: a bad key,
-    value or world fails the whole sweep with one line naming it."""
+    """Load every run's config and check the files it loads before anything runs: a bad key,
+    value, model or robot file fails the whole sweep with one line naming it. A layout one seed
+    cannot build (e.g. targets that do not fit) fails that run only, recorded in failed.json."""
     from testbed import preflight
 
     pts = points(spec)
     for p in pts:
         try:
-            preflight.check_world(config.load(spec.world_path, overrides=p.params))
+            preflight.check_files(config.load(spec.world_path, overrides=p.params))
         except ConfigError as e:
             raise ConfigError(f"sweep {spec.name} ({p.label}): {e}") from None
     return pts
