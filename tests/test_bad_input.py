@@ -261,6 +261,16 @@ def test_a_sweep_run_with_unreadable_metrics_is_unfinished(tmp_path):
     assert run_status(tmp_path) == "ok"
 
 
+def test_report_counts_a_run_with_truncated_metrics_as_unfinished(tmp_path):
+    from testbed.report.html import load_rows
+
+    for name, text in (("done", '{"steps": 4, "completed": true}'), ("cut", '{"steps": 4, "comp')):
+        (tmp_path / "runs" / name).mkdir(parents=True)
+        (tmp_path / "runs" / name / "metrics.json").write_text(text)
+    rows, _ = load_rows([tmp_path])
+    assert {Path(r["run_dir"]).name: r["status"] for r in rows} == {"done": "ok", "cut": "pending"}
+
+
 def test_preflight_draws_the_episodes_world():
     """The layout the preflight checks is the one the episode builds from the same seed."""
     from testbed.episode import Seeds
