@@ -77,7 +77,7 @@ def variant_of_checkpoint(path: str) -> str | None:
 
 
 def check_image(path: str) -> None:
-    """An image file PIL can decode (header and data), else a one-line ClickException."""
+    """An image file PIL can decode (header and data), else BadInput naming it."""
     from PIL import Image
 
     try:
@@ -88,7 +88,7 @@ def check_image(path: str) -> None:
 
 
 def read_checkpoint(path: str) -> dict:
-    """The state dict in a weights file, else a one-line ClickException (not a torch file,
+    """The state dict in a weights file, else BadInput naming it (not a torch file,
     truncated, or holding something other than a mapping of tensors)."""
     import pickle
     import zipfile

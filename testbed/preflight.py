@@ -46,6 +46,7 @@ def check_files(cfg: Config) -> None:
 
 
 def check_robot_urdf(cfg: Config) -> None:
+    """robot.urdf exists, parses as XML and has the wheel joints the config names."""
     from testbed.assets import urdf_path
 
     spec = cfg.robot

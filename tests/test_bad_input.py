@@ -137,7 +137,8 @@ CASES = {
     "run robot.urdf not XML": lambda e: _set(f"robot.urdf={e.tmp / 'not_urdf.urdf'}")(e),
     "run robot wheel joint missing": _set("robot.left_wheels=[no_such_joint]"),
     "run missing world.models path": _set("world.models=[{path: no_such_model.urdf, x: 5, y: 2}]"),
-    "run world.models not URDF or SDF": lambda e: _set(f"world.models=[{{path: {e.tmp / 'model.txt'}, x: 5, y: 2}}]")(e),
+    "run world.models not URDF or SDF": lambda e: _set(f"world.models=[{{path: {e.tmp / 'model.txt'}, "
+                                                       "x: 5, y: 2}]")(e),
     "run target inside an obstacle": _set("world.targets.fixed=[[5.75, 4.8]]"),
     # run: NaN and infinity
     "run step_s inf": _set("rates.step_s=.inf"),
