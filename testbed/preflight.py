@@ -99,3 +99,7 @@ def check_run(cfg: Config, out: str | Path) -> None:
     """Everything a run checks before it writes config.yaml into out."""
     check_world(cfg)
     check_out_dir(out)
+    if cfg.perception.edge_precision == "bfloat16":
+        from testbed.perception.pidinet import require_bfloat16
+
+        require_bfloat16()

@@ -42,10 +42,6 @@ def run_to_dir(cfg: Config, out: Path, progress=None, plot: bool = True) -> dict
     with quiet_stdout():  # pybullet prints its build time on import
         from testbed.episode import Episode
 
-    if cfg.perception.edge_precision == "bfloat16":   # refused before anything is written
-        from testbed.perception.pidinet import require_bfloat16
-
-        require_bfloat16()
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     stale = out / "metrics.json"
