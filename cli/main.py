@@ -117,16 +117,21 @@ def resolve(world, mode, robots, seed, max_steps, perception, overrides, config_
 @click.option("--profile", is_flag=True, default=None, help="time every stage")
 @click.option("--no-plot", is_flag=True, help="skip the trajectory plot")
 @click.option("--json", "as_json", is_flag=True, help="print metrics.json instead of the summary")
-def run(world, mode, robots, seed, max_steps, perception, overrides, config_files, out, profile, no_plot, as_json):
+@click.option("--record", is_flag=True, help="also write episode.rrd, a Rerun recording (open it with `rerun`)")
+def run(world, mode, robots, seed, max_steps, perception, overrides, config_files, out, profile, no_plot, as_json,
+        record):
     """Run one episode in WORLD (a shipped name or a YAML path)."""
     from testbed.runner import run_to_dir
+    from testbed.viz.record import INSTALL_HINT, rerun_missing
 
+    if record and rerun_missing():
+        raise UserError(INSTALL_HINT)
     cfg = resolve(world, mode, robots, seed, max_steps, perception, overrides, config_files, profile)
     stamp = _dt.datetime.now().strftime("%Y%m%d-%H%M%S")
     out = Path(out or f"runs/{cfg.world.name}-{cfg.run.mode}-{stamp}")
     update, close = progress_bar(cfg.run.max_steps, f"{cfg.world.name}/{cfg.run.mode}")
     try:
-        metrics = run_to_dir(cfg, out, progress=update, plot=not no_plot)
+        metrics = run_to_dir(cfg, out, progress=update, plot=not no_plot, record=record)
     finally:
         close()
     if as_json:

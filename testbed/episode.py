@@ -157,13 +157,15 @@ class Carry:
 
 
 class Episode:
-    def __init__(self, cfg: Config, progress=None, stream_dir=None):
+    def __init__(self, cfg: Config, progress=None, stream_dir=None, observer=None):
         """progress(step, delivered, targets) is called after every step. stream_dir: a folder
         to stream the trace, the entity log and the packet log to (trace.parquet,
         entities.parquet, packets.parquet) as the episode goes instead of holding them in
-        memory; their write() there finishes them."""
+        memory; their write() there finishes them. observer: sees the episode as it goes and
+        changes nothing (testbed/viz/record.py's Recorder and its calls)."""
         self.cfg = cfg
         self.progress = progress
+        self.observer = observer
         n = cfg.run.robots
         self.seeds = Seeds.split(cfg.run.seed, n)
         self.layout = layout_mod.generate(cfg.world, n, self.seeds.world)
@@ -307,6 +309,8 @@ class Episode:
         t = 0.0
         wall0 = time.perf_counter()
         step = 0
+        if self.observer:
+            self.observer.on_world(self.layout, self.camera.K)
         for step in range(1, cfg.run.max_steps + 1):
             self._faults(step, t)
             for _ in range(ticks):
@@ -334,6 +338,8 @@ class Episode:
             with self.prof.stage("planning"):
                 for a in self.agents:
                     a.decide(t)
+            if self.observer:
+                self.observer.on_step(step, t, self.agents, self.robots, self.radio, self.world)
             for i, (a, rb) in enumerate(zip(self.agents, self.robots)):
                 tx, ty, tth = rb.true_pose()
                 true_paths[i].append(tx, ty)
@@ -381,6 +387,8 @@ class Episode:
             with self.prof.stage("render"):
                 frame = self.camera.render(eye, R, t)
             seen = sense.camera(frame, eye, a)
+            if self.observer:
+                self.observer.on_frame(i, step, t, eye, R, seen)
             self._score_discovery(seen.detections, step, discovered_step)
             self.det_score.add(frame.seg, eye, self.world.target_positions(), self.carry.on_floor(),
                                seen.detections, a.pose, rb.true_pose())
@@ -456,6 +464,8 @@ class Episode:
             mask, origin = edge_bev(prob, static, self.camera.K, a.pose, rb.cam_x, rb.cam_z, p.edge_threshold,
                                     grid=p.edge_grid, cell=p.edge_cell_m, levelling=level)
             cells = bev_cells_to_world(mask, origin, p.edge_cell_m)
+            if self.observer:
+                self.observer.on_edges(i, prob, mask, cells)
             talker.on_edges(cells)
             a.know.scene.add_edges(cells)
         return pts

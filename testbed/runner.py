@@ -1,4 +1,5 @@
-"""Run one episode into a folder: config.yaml first, then trace, entity log, packet log, plots (the
+"""Run one episode into a folder: config.yaml and layout.json first, then trace, entity log, packet
+log (and with record episode.rrd), plots (the
 trajectories and the scene snapshots, scene_<step>.png), and metrics.json last,
 each written to a temporary name and renamed, so an interrupted run never leaves a
 half-written metrics file (a folder without metrics.json is an unfinished run)."""
@@ -33,7 +34,9 @@ def write_logs(result, out: Path) -> list[str]:
     return names
 
 
-def run_to_dir(cfg: Config, out: Path, progress=None, plot: bool = True) -> dict:
+def run_to_dir(cfg: Config, out: Path, progress=None, plot: bool = True, record: bool = False) -> dict:
+    """record: also write episode.rrd, a Rerun recording of the episode (testbed/viz/record.py)."""
+    from testbed.sim import layout_file
     from testbed.sim.quiet import quiet_stdout
 
     with quiet_stdout():  # pybullet prints its build time on import
@@ -45,7 +48,18 @@ def run_to_dir(cfg: Config, out: Path, progress=None, plot: bool = True) -> dict
     if stale.exists():
         stale.unlink()  # this folder is being rerun: its old result no longer describes it
     write_atomic(out / "config.yaml", config_mod.dump(cfg))
-    result = Episode(cfg, progress=progress, stream_dir=out).run()   # trace and entity log streamed
+    from testbed.viz.record import RRD_FILE, Recorder
+
+    recorder = Recorder(out / RRD_FILE, cfg) if record else None
+    if not record:
+        (out / RRD_FILE).unlink(missing_ok=True)   # an earlier recording no longer describes this folder
+    episode = Episode(cfg, progress=progress, stream_dir=out, observer=recorder)
+    layout_file.write(out / layout_file.LAYOUT_FILE, episode.layout, cfg.world.models)
+    try:
+        result = episode.run()   # trace and entity log streamed
+    finally:
+        if recorder is not None:
+            recorder.close()
     write_logs(result, out)
     if plot:
         from testbed.report.plots import trajectory_plot

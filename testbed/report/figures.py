@@ -176,10 +176,14 @@ def pick_trajectory_runs(rows: list[dict]) -> list[dict]:
 
 
 def _layout(run_dir: Path):
-    """The world layout of a run, regenerated exactly as the episode made it from its seed."""
+    """The world layout of a run: its layout.json, or for a run made before the file, regenerated
+    exactly as the episode made it from its seed."""
     from testbed.episode import Seeds
     from testbed.sim import layout as layout_mod
+    from testbed.sim import layout_file
 
+    if (run_dir / layout_file.LAYOUT_FILE).exists():
+        return layout_file.read(run_dir / layout_file.LAYOUT_FILE)[0]
     cfg = config.validate(config.read_yaml(run_dir / "config.yaml"))
     return layout_mod.generate(cfg.world, cfg.run.robots, Seeds.split(cfg.run.seed, cfg.run.robots).world)
 

@@ -10,6 +10,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 from matplotlib.patches import Rectangle  # noqa: E402
 
+MODEL_COLOUR = (0.35, 0.35, 0.6)   # the user's world.models: their planning footprints
+
 from testbed.sim.world import KIND_COLOURS, label_colour  # noqa: E402
 
 
@@ -20,6 +22,10 @@ def draw_layout(ax, layout) -> None:
     ax.add_patch(Rectangle((x0, y0), x1 - x0, y1 - y0, color=(0.2, 0.8, 0.3), alpha=0.3, label="depot"))
     for b in layout.boxes:
         ax.add_patch(Rectangle((b.x - b.sx / 2, b.y - b.sy / 2), b.sx, b.sy, color=KIND_COLOURS[b.kind][:3]))
+    # the footprints after the boxes' are those of world.models (testbed/sim/layout.py)
+    for k, (x0, y0, x1, y1) in enumerate(layout.footprints[len(layout.boxes):]):
+        ax.add_patch(Rectangle((x0, y0), x1 - x0, y1 - y0, color=MODEL_COLOUR, hatch="//", alpha=0.8,
+                               label="model" if k == 0 else None))
     for x, y, label in layout.targets:
         ax.plot(x, y, "s", ms=6, color=label_colour(label)[:3], mec="k")
     ax.set_xlim(-0.5, w + 0.5)
