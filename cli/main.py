@@ -140,6 +140,67 @@ def run(world, mode, robots, seed, max_steps, perception, overrides, config_file
         print_summary(metrics, out)
 
 
+@cli.command()
+@click.argument("run_dir", type=click.Path(exists=True, file_okay=False))
+@click.option("--run", "run_id", default=None, help="in a sweep folder: the id of the run to replay (DIR/runs/ID)")
+@click.option("--out", type=click.Path(dir_okay=False), default=None,
+              help="write a top-down video FILE.mp4 instead of the Rerun recording")
+@click.option("--fps", type=click.FloatRange(min=0, min_open=True), default=None,
+              help="video frames per simulated second, poses interpolated [default: one frame per step]")
+@click.option("--frame-png", type=click.Path(dir_okay=False), default=None,
+              help="write one top-down frame as a PNG instead (the last step, or --frame-step)")
+@click.option("--frame-step", type=click.IntRange(min=1), default=None, help="the step --frame-png draws")
+@click.option("--rrd", type=click.Path(dir_okay=False), default=None,
+              help="where the recording goes [default: RUN_DIR/episode.rrd, kept if it was recorded live]")
+def replay(run_dir, run_id, out, fps, frame_png, frame_step, rrd):
+    """Replay a finished run: episode.rrd from its tables, a top-down video, or one frame."""
+    from testbed.sim.quiet import quiet_stdout
+
+    with quiet_stdout():  # pybullet (the world's colours) prints its build time on import
+        import testbed.sim.world  # noqa: F401
+    from testbed.viz.run_tables import RunFolderError, RunTables, resolve_run_dir
+
+    if out and Path(out).suffix.lower() != ".mp4":
+        raise UserError(f"--out {out}: the video is written as .mp4")
+    if frame_png and Path(frame_png).suffix.lower() != ".png":
+        raise UserError(f"--frame-png {frame_png}: give a .png file")
+    if frame_step is not None and not frame_png:
+        raise UserError("--frame-step goes with --frame-png")
+    if fps is not None and not out:
+        raise UserError("--fps goes with --out FILE.mp4")
+    try:
+        folder = resolve_run_dir(Path(run_dir), run_id)
+    except RunFolderError as e:
+        raise UserError(str(e)) from None
+    run = RunTables.load(folder)
+    if frame_step is not None and frame_step > int(run.steps[-1]):
+        raise UserError(f"--frame-step {frame_step}: the run has {int(run.steps[-1])} steps")
+    if out or frame_png:
+        from testbed.viz import video
+
+        for target in filter(None, (out, frame_png)):
+            Path(target).parent.mkdir(parents=True, exist_ok=True)
+        if out:
+            n = video.write_video(run, Path(out), fps)
+            click.echo(f"{out}: {n} frames")
+        if frame_png:
+            step = video.write_frame(run, Path(frame_png), frame_step)
+            click.echo(f"{frame_png}: step {step}")
+        return
+    from testbed.viz.record import INSTALL_HINT, RRD_FILE, rerun_missing
+
+    path = Path(rrd) if rrd else folder / RRD_FILE
+    if rrd is None and path.exists():
+        click.echo(f"{path}: recorded live, kept (--rrd FILE writes a replay of the tables elsewhere)")
+        return
+    if rerun_missing():
+        raise UserError(INSTALL_HINT.replace("--record", "replay"))
+    from testbed.viz.replay import write_rrd
+
+    path.parent.mkdir(parents=True, exist_ok=True)
+    click.echo(f"{write_rrd(run, path)}: open it with `rerun {path}`")
+
+
 def print_sweep(summary: dict) -> None:
     click.echo(f"  runs {summary['runs']}: {summary['ok']} finished, {summary['failed']} failed, "
                f"{summary['skipped']} already done before")
