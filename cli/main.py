@@ -154,10 +154,6 @@ def run(world, mode, robots, seed, max_steps, perception, overrides, config_file
               help="where the recording goes [default: RUN_DIR/episode.rrd, kept if it was recorded live]")
 def replay(run_dir, run_id, out, fps, frame_png, frame_step, rrd):
     """Replay a finished run: episode.rrd from its tables, a top-down video, or one frame."""
-    from testbed.sim.quiet import quiet_stdout
-
-    with quiet_stdout():  # pybullet (the world's colours) prints its build time on import
-        import testbed.sim.world  # noqa: F401
     from testbed.viz.run_tables import RunFolderError, RunTables, resolve_run_dir
 
     if out and Path(out).suffix.lower() != ".mp4":

@@ -46,6 +46,7 @@ class RerunLog:
 
     def __init__(self, path: Path, robot_radius: float = 0.3):
         self.rec = rr.RecordingStream("testbed")
+        self.rec.set_log_time_enabled(False)   # the timelines are the episode's: step and sim_time
         self.rec.save(str(path))
         self.radius = robot_radius
         self._drawn: set[tuple[int, str]] = set()   # robot bodies already logged (static)
