@@ -13,9 +13,11 @@ from __future__ import annotations
 from collections import Counter
 from pathlib import Path
 
+import cv2
 import numpy as np
 
 RRD_FILE = "episode.rrd"
+JPEG_QUALITY = 90   # camera RGB: a fifth of the raw bytes, artefacts below the sensor noise
 INSTALL_HINT = "--record needs the Rerun SDK: pip install 'testbed[viz]' (or rerun-sdk)"
 
 
@@ -62,15 +64,19 @@ class Recorder:
                                     width=K.width, height=K.height, camera_xyz=rr.ViewCoordinates.FLU,
                                     image_plane_distance=0.5), static=True)
         rec.log(cam, rr.Transform3D(translation=np.asarray(eye, np.float32), mat3x3=np.asarray(R, np.float32)))
-        rec.log(f"{cam}/rgb", rr.Image(seen.rgb))
-        rec.log(f"{cam}/depth", rr.DepthImage(np.nan_to_num(seen.depth, nan=0.0), meter=1.0))
+        rec.log(f"{cam}/rgb", rr.Image(seen.rgb).compress(jpeg_quality=JPEG_QUALITY))
+        # millimetres in uint16, 0 invalid: half the bytes of float32, finer than any depth noise
+        mm = np.clip(np.nan_to_num(seen.depth, nan=0.0) * 1000.0, 0, 65535).astype(np.uint16)
+        rec.log(f"{cam}/depth", rr.DepthImage(mm, meter=1000.0))
 
     def on_edges(self, i: int, prob: np.ndarray, bev_mask: np.ndarray, bev_cells: np.ndarray) -> None:
         rr, rec = self.rr, self.log.rec
         rec.log(f"robot/{i}/camera/edges", rr.Image((np.clip(prob, 0, 1) * 255).astype(np.uint8), color_model="L"))
-        # the mask's grid is [i along x, j along y]: transposed and flipped, north is up
-        rec.log(f"robot/{i}/bev_mask", rr.Image(np.flipud(np.asarray(bev_mask, bool).T).astype(np.uint8) * 255,
-                                                color_model="L"))
+        # the mask's grid is [i along x, j along y]: transposed and flipped, north is up; as a
+        # PNG, since the mostly empty grid is the largest image of a frame raw
+        img = np.flipud(np.asarray(bev_mask, bool).T).astype(np.uint8) * 255
+        png = cv2.imencode(".png", img)[1].tobytes()
+        rec.log(f"robot/{i}/bev_mask", rr.EncodedImage(contents=png, media_type="image/png"))
         cells = np.asarray(bev_cells, np.float32).reshape(-1, 2)
         rec.log(f"robot/{i}/bev_edges", rr.Points3D(np.column_stack([cells, np.full(len(cells), 0.02, np.float32)]),
                                                     radii=0.03, colors=[(250, 250, 250)]))
@@ -91,7 +97,7 @@ class Recorder:
             text = f"{a.state}:{target}"
             if self._states.get(i) != text:   # a state line when it changes
                 self._states[i] = text
-                lg.state(i, a.state, target, False)
+                lg.state(i, a.state, target, a.state == "carry")
             lg.events(i, a.events)
             tables.setdefault(id(a.know.objects), (i, a.know.objects))
             scene = a.know.scene
