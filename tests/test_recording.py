@@ -169,3 +169,16 @@ def test_trajectory_plot_draws_world_models(tmp_path):
                                       "targets_delivered": 0, "targets_total": 3, "steps": 1})
     trajectory_plot(result, tmp_path / "t.png")
     assert (tmp_path / "t.png").stat().st_size > 0
+
+
+def test_layout_file_round_trip(tmp_path):
+    from testbed import config
+    from testbed.sim import layout as layout_mod
+    from testbed.sim import layout_file
+
+    cfg = config.load("warehouse", overrides=["world.models=[{path: table/table.urdf, x: 20.0, y: 3.0, yaw: 0.5}]"])
+    lay = layout_mod.generate(cfg.world, 4, np.random.default_rng(3))
+    layout_file.write(tmp_path / "layout.json", lay, cfg.world.models)
+    back, models = layout_file.read(tmp_path / "layout.json")
+    assert back == lay
+    assert [(m.path, m.x, m.y, m.yaw, m.footprint) for m in models] == [("table/table.urdf", 20.0, 3.0, 0.5, (1.0, 1.0))]

@@ -36,11 +36,13 @@ def _confidence_colours(conf: np.ndarray) -> np.ndarray:
 
 class Recorder:
     def __init__(self, path: Path, cfg):
+        import rerun
+
         from testbed.viz.rerun_log import RerunLog
 
         self.cfg = cfg
         self.log = RerunLog(Path(path), robot_radius=cfg.robot.radius)
-        self.rr = __import__("rerun")
+        self.rr = rerun
         self._pinholes: set[int] = set()
         self._bits = Counter()       # the radio's cumulative counters at the last step
         self._outcomes = Counter()

@@ -130,8 +130,8 @@ def frames(run: RunTables, fps: float | None = None, last_step: int | None = Non
     draw, track, table = TopDown(run), run.target_track(), _pose_table(run)
     tr = run.trace
     steps = [int(s) for s in run.steps if last_step is None or s <= last_step]
-    t_of = {int(s): float(tr["t"][k]) for s, k in zip(tr["step"], range(len(tr["step"])))}
-    starts = {i: (p.x, p.y) for i, p in zip(range(len(run.layout.starts)), run.layout.starts)}
+    t_of = {int(s): float(t) for s, t in zip(tr["step"], tr["t"])}
+    starts = {i: (p.x, p.y) for i, p in enumerate(run.layout.starts)}
     for n, step in enumerate(steps):
         track.advance(step)
         delivered = max(int(tr["delivered"][k]) for k in run.robot_rows(step).values())
