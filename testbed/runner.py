@@ -1,8 +1,8 @@
 """Run one episode into a folder: config.yaml and layout.json first, then trace, entity log, packet
-log (and with record episode.rrd), plots (the
-trajectories and the scene snapshots, scene_<step>.png), and metrics.json last,
-each written to a temporary name and renamed, so an interrupted run never leaves a
-half-written metrics file (a folder without metrics.json is an unfinished run)."""
+log (and, recorded, episode.rrd), plots (the trajectories and the scene snapshots,
+scene_<step>.png), and metrics.json last, each written to a temporary name and renamed, so an
+interrupted run never leaves a half-written metrics file (a folder without metrics.json is an
+unfinished run)."""
 from __future__ import annotations
 
 import json
