@@ -1,5 +1,6 @@
 """Recording and replaying episodes: layout.json, episode.rrd read back with Rerun's own reader
 and CLI, the top-down video read back with OpenCV, and recording changing no metric."""
+import importlib.util
 import json
 import shutil
 import subprocess
@@ -11,7 +12,8 @@ import numpy as np
 import pyarrow.parquet as pq
 import pytest
 
-rerun = pytest.importorskip("rerun")
+needs_rerun = pytest.mark.skipif(importlib.util.find_spec("rerun") is None,
+                                 reason="the Rerun SDK (pip install '.[viz]') is not installed")
 
 STEPS = 8
 RUN_ARGS = ["small", "--mode", "semantic", "--robots", "2", "--steps", str(STEPS), "--perception", "ideal"]
@@ -45,6 +47,7 @@ def recorded(tmp_path_factory):
     return out
 
 
+@needs_rerun
 def test_folder_has_recording_and_layout(recorded):
     assert (recorded / "episode.rrd").stat().st_size > 0
     lay = json.loads((recorded / "layout.json").read_text())
@@ -52,6 +55,7 @@ def test_folder_has_recording_and_layout(recorded):
     assert {b["kind"] for b in lay["boxes"]} == {"shelf", "pillar"}
 
 
+@needs_rerun
 def test_rerun_verifies_and_prints_it(recorded):
     for sub in ("verify", "print"):
         r = subprocess.run([sys.executable, "-m", "rerun", "rrd", sub, str(recorded / "episode.rrd")],
@@ -60,6 +64,7 @@ def test_rerun_verifies_and_prints_it(recorded):
     assert "robot/1/camera/rgb" in r.stdout + r.stderr
 
 
+@needs_rerun
 def test_recording_holds_every_frame_pose_and_entity(recorded):
     rows = read_rrd(recorded / "episode.rrd")
     metrics = json.loads((recorded / "metrics.json").read_text())
@@ -84,6 +89,7 @@ def test_recording_holds_every_frame_pose_and_entity(recorded):
             np.testing.assert_allclose(yaw, [trace[cyaw][k] for k in mine], atol=1e-5)
 
 
+@needs_rerun
 def test_recording_changes_no_metric(recorded, tmp_path):
     from testbed.cli.main import resolve
     from testbed.runner import run_to_dir
@@ -96,6 +102,7 @@ def test_recording_changes_no_metric(recorded, tmp_path):
     assert not (tmp_path / "plain" / "episode.rrd").exists() and (tmp_path / "plain" / "layout.json").exists()
 
 
+@needs_rerun
 def test_replay_video_has_a_frame_per_step(recorded, tmp_path):
     import cv2
 
@@ -113,6 +120,7 @@ def test_replay_video_has_a_frame_per_step(recorded, tmp_path):
     assert n >= STEPS and first.shape[1] == 960 and first.std() > 10   # drawn, not blank
 
 
+@needs_rerun
 def test_replay_rrd_from_tables_matches_trace(recorded, tmp_path):
     r = cli("replay", str(recorded), "--rrd", str(tmp_path / "replay.rrd"))
     assert r.returncode == 0, r.stderr
@@ -124,6 +132,7 @@ def test_replay_rrd_from_tables_matches_trace(recorded, tmp_path):
     assert len(rows["/robot/0/objects"]) == STEPS
 
 
+@needs_rerun
 def test_replay_of_a_sweep_run_by_id(recorded, tmp_path):
     shutil.copytree(recorded, tmp_path / "sw" / "runs" / "abc")
     r = cli("replay", str(tmp_path / "sw"), "--run", "abc", "--frame-png", str(tmp_path / "f.png"))

@@ -22,19 +22,9 @@ import rerun as rr
 
 from testbed.sim.world import KIND_COLOURS, label_colour
 from testbed.types import Status
+from testbed.viz.colours import MODEL_COLOUR, STATUS_COLOURS, robot_colour
 
-STATUS_COLOURS = {   # object table entries, by status (RGB 0-255)
-    int(Status.UNASSIGNED): (200, 200, 200), int(Status.CLAIMED): (255, 165, 0),
-    int(Status.CARRIED): (220, 40, 220), int(Status.DELIVERED): (40, 200, 60),
-}
-ROBOT_COLOURS = [(31, 119, 180), (255, 127, 14), (44, 160, 44), (214, 39, 40), (148, 103, 189),
-                 (140, 86, 75), (227, 119, 194), (127, 127, 127), (188, 189, 34), (23, 190, 207)]
-MODEL_COLOUR = (90, 90, 155)
 MODEL_HEIGHT_M = 1.0   # a model's drawn height: layout.json keeps its footprint, not its mesh
-
-
-def robot_colour(i: int) -> tuple[int, int, int]:
-    return ROBOT_COLOURS[i % len(ROBOT_COLOURS)]
 
 
 def _rgb255(c) -> tuple[int, int, int]:

@@ -14,7 +14,7 @@ import cv2
 import numpy as np
 
 from testbed.sim.world import KIND_COLOURS, label_colour
-from testbed.viz.rerun_log import MODEL_COLOUR, robot_colour
+from testbed.viz.colours import MODEL_COLOUR, robot_colour
 from testbed.viz.run_tables import RunTables
 
 WIDTH_PX = 960            # frame width; height follows the world's aspect
