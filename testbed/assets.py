@@ -16,6 +16,6 @@ def urdf_path(name: str) -> str:
     data = Path(pybullet_data.getDataPath()) / name
     if data.is_file():
         return str(data)
-    from testbed.config import ConfigError
+    from testbed.errors import ConfigError
 
     raise ConfigError(f"model not found: {name}")

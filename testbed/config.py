@@ -12,6 +12,7 @@ from pydantic import Field, ValidationError, model_validator
 
 from testbed.comms.settings import ChannelConfig, CommsConfig
 from testbed.coordination.settings import CoordinationConfig, FaultsConfig
+from testbed.errors import ConfigError
 from testbed.estimation.settings import EstimationConfig
 from testbed.perception.settings import PerceptionConfig
 from testbed.scene.settings import SceneConfig
@@ -19,10 +20,6 @@ from testbed.sensors.settings import NoiseConfig, SensorsConfig
 from testbed.settings_base import Section
 
 MODES = ("semantic", "raw", "oracle", "none")
-
-
-class ConfigError(ValueError):
-    """A user-facing configuration problem; its message is one line."""
 
 
 class Box(Section):

@@ -2,7 +2,7 @@
 from importlib import resources
 from pathlib import Path
 
-from testbed.config import ConfigError
+from testbed.errors import ConfigError
 
 
 def shipped() -> dict[str, Path]:
