@@ -8,7 +8,7 @@ from pathlib import Path
 import click
 
 TRAIN_SEED = 0
-EVAL_SEED = 1_000_003   # keep equal to testbed.perception.edge_train.EVAL_SEED
+EVAL_SEED = 1_000_003   # keep equal to testbed.edge_training.train.EVAL_SEED
 
 
 @click.group()
@@ -28,7 +28,7 @@ def edges():
               help="held-out images scored after training")
 def train(images, seed, minutes, out, eval_images):
     """Train PiDiNet Tiny; save weights and a JSON record beside them."""
-    from testbed.perception import edge_train
+    from testbed.edge_training import train as edge_train
 
     if seed == EVAL_SEED:
         raise click.UsageError(f"seed {EVAL_SEED} is the held-out evaluation seed")
@@ -51,7 +51,7 @@ def train(images, seed, minutes, out, eval_images):
               show_default=True, help="PiDiNet arithmetic (perception.edge_precision)")
 def eval_cmd(images, seed, weights, official, precision):
     """ODS / OIS of our weights, of Canny at its best thresholds and of the official model."""
-    from testbed.perception import edge_train
+    from testbed.edge_training import train as edge_train
     from testbed.perception.pidinet import MissingWeightsError
 
     try:
@@ -119,7 +119,7 @@ def predict(images, checkpoint, variant, out):
 def compare(ours, reference, tolerance):
     """Compare edge maps of OURS (from `testbed edges predict`) with REFERENCE maps of the same
     images from the official implementation, matched by file name; exit 1 if any differs."""
-    from testbed.perception.edge_compare import EdgeCompareError, compare_edge_maps
+    from testbed.edge_training.compare import EdgeCompareError, compare_edge_maps
 
     try:
         rows = compare_edge_maps(ours, reference)

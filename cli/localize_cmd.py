@@ -18,7 +18,7 @@ import click
 def localize(world, seeds, route_m, overrides, out):
     """Localization benchmark: one robot drives a fixed route on its true pose; ATE and drift
     of EKF, odometry and ICP per seed and their median, and the per-frame stage costs."""
-    from testbed.estimation.localize_bench import run_localize
+    from testbed.benchmarks.localize import run_localize
 
     summary = run_localize(world, tuple(range(seeds)), list(overrides), out, route_m=route_m,
                            echo=click.echo)

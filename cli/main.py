@@ -227,7 +227,7 @@ def bench(ctx, world, robots, mode, perception, steps, seed, overrides, as_json)
     `testbed bench memory` follows memory over a long episode."""
     if ctx.invoked_subcommand is not None:
         return
-    from testbed.bench import format_bench, run_bench
+    from testbed.benchmarks.speed import format_bench, run_bench
 
     r = run_bench(world, robots, mode, perception, steps, seed, overrides)
     click.echo(json.dumps(r, indent=2) if as_json else format_bench(r))
@@ -249,7 +249,7 @@ def bench(ctx, world, robots, mode, perception, steps, seed, overrides, as_json)
 @click.option("--json", "as_json", is_flag=True, help="print the figures as JSON")
 def bench_perception(world, robots, poses, repeats, edge_size, seed, threads, overrides, out, as_json):
     """Per-image cost of render, edges, anchors and detection, single and batched across robots."""
-    from testbed.bench import format_perception_bench, run_perception_bench
+    from testbed.benchmarks.speed import format_perception_bench, run_perception_bench
 
     overrides = list(overrides)
     if threads is not None or not any(o.startswith("run.threads=") for o in overrides):
@@ -280,7 +280,7 @@ def bench_perception(world, robots, poses, repeats, edge_size, seed, threads, ov
 def bench_memory(world, robots, mode, steps, every, baseline, seed, heap, trim, overrides, out, as_json):
     """Memory over one long episode: RSS every --every steps, the sizes of what could grow,
     and whether anything grows after step --baseline beyond the scene's bounded size."""
-    from testbed.bench_memory import format_memory_bench, run_memory_bench
+    from testbed.benchmarks.memory import format_memory_bench, run_memory_bench
 
     if baseline >= steps:
         raise click.UsageError(f"--baseline {baseline} must come before the last step ({steps})")

@@ -15,13 +15,13 @@ from testbed.config import Config
 from testbed.coordination.grid import OccupancyGrid
 from testbed.history import Rows
 from testbed.perception.detection import Detection
-from testbed.perception.detection_score import DetectionScore
+from testbed.scoring.detection_score import DetectionScore
 from testbed.perception.mapping import ColumnRays
 from testbed.profiling import Profiler
 from testbed.coordination.searched import SearchedLayer
 from testbed.sensors.proximity import ProximityRing
 from testbed.robot.diffdrive import DiffDriveRobot
-from testbed.scene.entity_log import EntityLog
+from testbed.scoring.entity_log import EntityLog
 from testbed.scene.objects import ObjectTable
 from testbed.scene.snapshots import SnapshotTaker
 from testbed.sensors.camera import RgbdCamera
@@ -185,7 +185,7 @@ class Episode:
                                        0.01 * cfg.noise.scale, start_m=cfg.robot.radius)
         for a, rb in zip(self.agents, self.robots):
             a.pose = rb.true_pose()   # every robot knows where it starts
-        from testbed.scene.quality import duplicate_pursuits
+        from testbed.scoring.quality import duplicate_pursuits
 
         trace_file = entities_file = None
         if stream_dir is not None:
@@ -539,7 +539,7 @@ class Episode:
         return best
 
     def _scene_metrics(self) -> dict:
-        from testbed.scene import quality, trace_checks
+        from testbed.scoring import quality, trace_checks
 
         truth = self.layout.targets
         wall = self.cfg.world.wall_height

@@ -80,7 +80,7 @@ def _fill(trace: Trace, steps: int, robots: int = 3) -> None:
 
 
 def _pursuits(cols) -> int:
-    from testbed.scene.quality import duplicate_pursuits
+    from testbed.scoring.quality import duplicate_pursuits
 
     return duplicate_pursuits(cols)
 
@@ -102,7 +102,7 @@ def test_streamed_trace_is_the_in_memory_trace(tmp_path):
 
 
 def test_streamed_entity_log_is_the_in_memory_log(tmp_path):
-    from testbed.scene.entity_log import EntityLog
+    from testbed.scoring.entity_log import EntityLog
     from testbed.scene.objects import ObjectTable
 
     class A:

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from testbed.perception.detection import Detection
-from testbed.perception.detection_score import DetectionScore
+from testbed.scoring.detection_score import DetectionScore
 
 IDS = [10, 11, 12, 13]
 LABELS = ["red", "green", "red", "blue"]

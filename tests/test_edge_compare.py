@@ -7,7 +7,7 @@ from click.testing import CliRunner
 from PIL import Image
 
 from testbed.cli.main import cli
-from testbed.perception.edge_compare import compare_edge_maps
+from testbed.edge_training.compare import compare_edge_maps
 
 
 def _save(folder, name, arr):

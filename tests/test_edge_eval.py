@@ -2,7 +2,7 @@ import cv2
 import numpy as np
 import pytest
 
-from testbed.perception.edge_eval import canny_best, match_edges, nms, ods_ois, tolerance_px
+from testbed.edge_training.evaluate import canny_best, match_edges, nms, ods_ois, tolerance_px
 
 SIZE = 128  # tolerance 0.0075 x diagonal = 1.36 px, so a 1-px shift is within it
 

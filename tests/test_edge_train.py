@@ -4,8 +4,8 @@ import numpy as np
 import pybullet as p
 import pytest
 
-from testbed.perception import edge_data, edge_train
-from testbed.perception.edge_eval import canny_best, ods_ois
+from testbed.edge_training import data as edge_data, train as edge_train
+from testbed.edge_training.evaluate import canny_best, ods_ois
 from testbed.sim import textures
 
 

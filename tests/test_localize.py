@@ -4,7 +4,7 @@ import math
 
 import numpy as np
 
-from testbed.estimation.localize_bench import lanes, route_waypoints, run_localize
+from testbed.benchmarks.localize import lanes, route_waypoints, run_localize
 
 ROUTE_M = 15.0
 

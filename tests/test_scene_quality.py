@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 
 from testbed.config import Box
-from testbed.scene.quality import (_outline_points, anchor_error_m, duplicate_entities, duplicate_pursuits,
+from testbed.scoring.quality import (_outline_points, anchor_error_m, duplicate_entities, duplicate_pursuits,
                                    edge_iou, fitted_errors, object_error_m, obstacle_boxes,
                                    true_outline)
 from testbed.sim.layout import Layout, box_rect

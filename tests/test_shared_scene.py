@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 
 from testbed.config import Box
-from testbed.scene.quality import anchor_error_m
+from testbed.scoring.quality import anchor_error_m
 from testbed.scene.settings import SceneConfig
 from testbed.scene.shared_scene import FrameAligner, SharedScene, apply_se2, se2, se2_params
 from testbed.sim.layout import Layout, box_rect

@@ -9,8 +9,8 @@ import pyarrow.parquet as pq
 from testbed import config
 from testbed.report import html
 from testbed.runner import run_to_dir
-from testbed.scene.entity_log import COLUMNS, EntityLog
-from testbed.scene.trace_checks import (
+from testbed.scoring.entity_log import COLUMNS, EntityLog
+from testbed.scoring.trace_checks import (
     max_duplicate_lifetime_steps,
     object_error_mission_m,
     status_regressions,

@@ -18,7 +18,7 @@ callback samples:
   by voxel caps and the world's size), queues (bounded by the channel), output (grows by
   design: what the run writes or scores over) and other.
 
-The verdict accounts for the growth after the baseline step (BASELINE_STEP, the issue's 100):
+The verdict accounts for the growth after the baseline step (BASELINE_STEP, 100):
 what the bounded scene structures grew (anchor voxels up to their caps, KISS-ICP maps within
 their range) and what the output grew (a few bytes a row, by design), at BYTES per element
 (with `trim`, the KISS-ICP maps' bytes a point are measured at the end by freeing them);
@@ -34,7 +34,7 @@ import time
 
 from testbed import config
 
-BASELINE_STEP = 100        # the issue's check: no growth after the first 100 steps
+BASELINE_STEP = 100        # no growth allowed after the first 100 steps (warm-up: maps and queues fill)
 TOLERANCE_MIB = 16.0       # growth allowed beyond what the structures account for (allocator slack)
 TOP_SITES = 12             # allocation sites listed with heap=True
 # Estimated bytes per element of the structures that grow, for the accounting in the verdict.

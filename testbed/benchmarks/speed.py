@@ -13,7 +13,7 @@ import numpy as np
 
 from testbed import config
 
-EDGE_BENCH_SIZE = 256   # the edge-inference check is per 256 x 256 image
+EDGE_BENCH_SIZE = 256   # edge inference is timed per 256 x 256 image, a common benchmark size
 
 
 def run_bench(world: str = "warehouse", robots: int = 6, mode: str = "semantic", perception: str = "realistic",

@@ -101,7 +101,7 @@ def train(n_images: int = 2000, seed: int = TRAIN_SEED, minutes: float = 14.0,
           command: str | None = None, log=print) -> dict:
     """Generate (or load the cached) training set, train for `minutes` of wall clock, save
     the state_dict to `out` and a JSON record beside it (with the held-out scores)."""
-    from testbed.perception import edge_data
+    from testbed.edge_training import data as edge_data
 
     t_start = time.perf_counter()
     torch.set_num_threads(threads)
@@ -171,8 +171,8 @@ def evaluate(weights=None, n_images: int = 200, seed: int = EVAL_SEED, official=
     default the shipped file), Canny at its best thresholds, and the official Tiny checkpoint
     (`official`, default ../shared/pidinet/table5_pidinet-tiny.pth when it exists); both
     networks in `precision` (see EdgeDetector)."""
-    from testbed.perception import edge_data
-    from testbed.perception.edge_eval import canny_best, ods_ois
+    from testbed.edge_training import data as edge_data
+    from testbed.edge_training.evaluate import canny_best, ods_ois
     from testbed.perception.pidinet import EdgeDetector, resolve_precision
 
     rgb, gt = edge_data.load_or_generate(n_images, seed, log=log)

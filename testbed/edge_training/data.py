@@ -25,7 +25,7 @@ VIEWS_PER_WORLD = 8            # camera poses rendered in one random world
 CAMERA_HEIGHT = 0.4            # as on the shipped robot (RobotSpec.camera_height)
 PROP_ROBOTS = (0, 4)           # robots parked in each world, inclusive range
 CLEARANCE = 0.45               # camera distance to any obstacle footprint [m]
-_SOURCES = ("perception/edge_data.py", "perception/edges.py", "sim/textures.py",
+_SOURCES = ("edge_training/data.py", "perception/edges.py", "sim/textures.py",
             "sim/world.py", "sim/layout.py")
 
 

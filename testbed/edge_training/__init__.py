@@ -1,0 +1,2 @@
+"""Training and evaluation of the edge detector: simulated data, PiDiNet training, ODS/OIS
+scoring, and agreement with the official implementation's outputs."""
