@@ -11,7 +11,8 @@ import numpy as np
 
 from testbed.config import Config
 from testbed.coordination import allocation, explore, planner
-from testbed.coordination.controller import pure_pursuit, wrap
+from testbed.coordination.controller import pure_pursuit
+from testbed.geometry import wrap_angle as wrap
 from testbed.coordination.grid import OccupancyGrid
 from testbed.perception.detection import Detection
 from testbed.perception.mapping import ColumnRays

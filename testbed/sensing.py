@@ -123,7 +123,8 @@ class RealisticSensing:
         mask = np.zeros(depth.shape, bool)
         if not mates:
             return mask
-        from testbed.sensors.camera_model import pixel_grid, se2_matrix
+        from testbed.geometry import se2_matrix
+        from testbed.sensors.camera_model import pixel_grid
 
         xn, yn = pixel_grid(self.K)
         ok = np.isfinite(depth)

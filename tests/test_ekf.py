@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from testbed.estimation.ate import ate_rmse, drift_percent, path_length
-from testbed.estimation.ekf import PoseEKF, relative_pose
-from testbed.sensors.odometry import compose, wrap_angle
+from testbed.estimation.ekf import PoseEKF
+from testbed.geometry import compose, relative_pose, wrap_angle
 
 
 def test_predict_is_the_odometry_composition():

@@ -6,10 +6,10 @@ import pytest
 
 from testbed.estimation.icp import IcpFrontEnd, Localizer, normal_scatter
 from testbed.estimation.settings import EstimationConfig
+from testbed.geometry import compose
 from testbed.sensors.camera_model import (Intrinsics, T_robot_camera, depth_to_points_robot,
                                           pixel_grid)
 from testbed.sensors.depth_noise import DepthNoise
-from testbed.sensors.odometry import compose
 from testbed.sensors.settings import DepthNoiseConfig
 
 AXLE_Z = 0.08          # robot frame origin above the ground (diffbot: base at the wheel axle)

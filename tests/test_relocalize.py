@@ -6,7 +6,7 @@ import pytest
 from testbed.estimation.ekf import PoseEKF
 from testbed.scene.relocalize import ReferenceAnchors, Relocalizer
 from testbed.scene.settings import SceneConfig
-from testbed.scene.shared_scene import MIN_FITNESS
+from testbed.scene.registration import MIN_FITNESS
 
 
 def walls(corner=(5.0, 5.0), length=4.0, step=0.1, both=True) -> np.ndarray:

@@ -3,9 +3,10 @@ import numpy as np
 import pytest
 
 from testbed.config import Box
-from testbed.scoring.quality import anchor_error_m
+from testbed.geometry import apply_se2, se2, se2_params
 from testbed.scene.settings import SceneConfig
-from testbed.scene.shared_scene import FrameAligner, SharedScene, apply_se2, se2, se2_params
+from testbed.scene.shared_scene import FrameAligner, SharedScene
+from testbed.scoring.quality import anchor_error_m
 from testbed.sim.layout import Layout, box_rect
 
 SIZE = (30.0, 20.0)

@@ -22,6 +22,8 @@ from pathlib import Path
 
 import numpy as np
 
+from testbed.geometry import wrap_angle
+
 ICP_STRIDE = 2          # every second pixel, as in testbed.sensing
 SPEED = 0.6             # m/s along the route
 MAX_TURN = 0.8          # rad/s: at 2 Hz frames a turn moves at most 0.4 rad between frames
@@ -120,7 +122,7 @@ class RouteFollower:
         dist = math.hypot(tx - x, ty - y)
         if self.i == n - 1 and dist < 0.15:
             return 0.0, 0.0, True
-        alpha = (math.atan2(ty - y, tx - x) - th + math.pi) % (2 * math.pi) - math.pi
+        alpha = wrap_angle(math.atan2(ty - y, tx - x) - th)
         if abs(alpha) > 0.7:
             return 0.0, math.copysign(MAX_TURN, alpha), False
         v = SPEED * math.cos(alpha) * (min(1.0, dist / LOOKAHEAD) if self.i == n - 1 else 1.0)

@@ -20,6 +20,7 @@ from typing import Iterable
 import numpy as np
 
 from testbed.comms.settings import CommsConfig
+from testbed.geometry import wrap_angle
 from testbed.types import Entity
 
 EVENTS = ("E1", "E2", "E3", "E4", "HB")
@@ -35,10 +36,6 @@ def edge_change(prev: np.ndarray | None, cur: np.ndarray) -> float:
     prev = np.asarray(prev, dtype=bool)
     union = np.count_nonzero(cur | prev)
     return 0.0 if union == 0 else np.count_nonzero(cur ^ prev) / union
-
-
-def _wrap(a: float) -> float:
-    return (a + math.pi) % (2 * math.pi) - math.pi
 
 
 class EventTrigger:
@@ -62,7 +59,7 @@ class EventTrigger:
                 continue
             x, y, z, theta, status, claimer = last
             if math.dist((e.x, e.y, e.z), (x, y, z)) > self.cfg.delta_p_m or \
-                    abs(_wrap(e.theta - theta)) > self.cfg.delta_theta_rad:
+                    abs(wrap_angle(e.theta - theta)) > self.cfg.delta_theta_rad:
                 self.fired_ids["E2"].add(e.id)
             if int(e.status) != status or e.claimer != claimer:
                 self.fired_ids["E3"].add(e.id)

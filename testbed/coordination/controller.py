@@ -6,11 +6,9 @@ import math
 
 import numpy as np
 
+from testbed.geometry import wrap_angle
+
 MAX_LATERAL_ACCEL = 1.5   # m/s^2
-
-
-def wrap(a: float) -> float:
-    return (a + math.pi) % (2 * math.pi) - math.pi
 
 
 def pure_pursuit(pose, path: np.ndarray, lookahead: float, max_v: float, max_w: float,
@@ -24,7 +22,7 @@ def pure_pursuit(pose, path: np.ndarray, lookahead: float, max_v: float, max_w: 
     i = int(np.argmin(d))
     ahead = np.flatnonzero(d[i:] >= lookahead)
     tx, ty = path[i + ahead[0]] if len(ahead) else path[-1]
-    alpha = wrap(math.atan2(ty - y, tx - x) - th)
+    alpha = wrap_angle(math.atan2(ty - y, tx - x) - th)
     if abs(alpha) > 0.9:
         return 0.0, math.copysign(max_w * 0.8, alpha), False
     v = max_v * max(math.cos(alpha), 0.0) * min(1.0, last / 0.8 + 0.2)

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from testbed.sensors.odometry import wrap_angle
+from testbed.geometry import wrap_angle
 
 
 def ate_rmse(true_xy, est_xy) -> float:

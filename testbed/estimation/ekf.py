@@ -12,7 +12,7 @@ import math
 import numpy as np
 from filterpy.kalman import ExtendedKalmanFilter
 
-from testbed.sensors.odometry import wrap_angle
+from testbed.geometry import relative_pose, wrap_angle
 
 
 def _wrap_residual(a, b):
@@ -23,13 +23,6 @@ def _wrap_residual(a, b):
 
 def _wrap_heading(a, b):
     return wrap_angle(a - b)
-
-
-def relative_pose(base, pose) -> np.ndarray:
-    """pose expressed in the frame of base, both (x, y, theta)."""
-    c, s = math.cos(base[2]), math.sin(base[2])
-    dx, dy = pose[0] - base[0], pose[1] - base[1]
-    return np.array([c * dx + s * dy, -s * dx + c * dy, float(wrap_angle(pose[2] - base[2]))])
 
 
 HEADING_GATE_CHI2 = 10.83   # chi2, 1 dof, 99.9 %

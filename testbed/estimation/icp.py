@@ -35,12 +35,11 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.spatial import cKDTree
 
-from testbed.estimation.ekf import PoseEKF, relative_pose
+from testbed.estimation.ekf import PoseEKF
 from testbed.estimation.manhattan import ManhattanHeading, wall_manhattan
 from testbed.estimation.settings import EstimationConfig
-from testbed.sensors.camera_model import se2_matrix
+from testbed.geometry import compose, relative_pose, se2_matrix, wrap_angle
 from testbed.sensors.floor_plane import level_on_floor
-from testbed.sensors.odometry import compose, wrap_angle
 
 
 def as_matrix(delta) -> np.ndarray:

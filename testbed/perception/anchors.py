@@ -27,7 +27,8 @@ from __future__ import annotations
 import numpy as np
 import open3d as o3d
 
-from testbed.sensors.camera_model import Intrinsics, T_robot_camera, depth_to_points_optical, se2_matrix
+from testbed.geometry import se2_matrix
+from testbed.sensors.camera_model import Intrinsics, T_robot_camera, depth_to_points_optical
 from testbed.sensors.floor_plane import Levelling, apply_levelling, floor_levelling
 
 RANGE_SCALE_M = 4.0    # range at which the range factor of the confidence halves

@@ -32,7 +32,8 @@ import cv2
 import numpy as np
 
 from testbed.perception.detection import Detection
-from testbed.sensors.camera_model import Intrinsics, T_robot_camera, se2_matrix
+from testbed.geometry import se2_matrix
+from testbed.sensors.camera_model import Intrinsics, T_robot_camera
 
 # scene colours a target must not be mistaken for (see testbed/sim/world.py, diffbot.urdf)
 DISTRACTOR_COLOURS = {

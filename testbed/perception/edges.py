@@ -15,7 +15,8 @@ from functools import lru_cache
 import cv2
 import numpy as np
 
-from testbed.sensors.camera_model import Intrinsics, T_robot_camera, pixel_grid, se2_matrix
+from testbed.geometry import se2_matrix
+from testbed.sensors.camera_model import Intrinsics, T_robot_camera, pixel_grid
 from testbed.sensors.floor_plane import Levelling, apply_levelling
 
 ORIGIN_SNAP = 8  # grid origins are multiples of ORIGIN_SNAP cells

@@ -32,8 +32,9 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from testbed.scene.objects import worst_std
+from testbed.scene.registration import ICP_GATE0_M, MIN_FITNESS, planar_icp
 from testbed.scene.settings import SceneConfig
-from testbed.scene.shared_scene import ICP_GATE0_M, MIN_FITNESS, voxel_keys, planar_icp
+from testbed.scene.voxels import voxel_keys
 
 
 @dataclass

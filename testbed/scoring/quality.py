@@ -34,8 +34,8 @@ from collections.abc import Iterable, Mapping
 import numpy as np
 from scipy import ndimage
 
+from testbed.geometry import apply_se2, se2_about
 from testbed.perception.anchors import surface_distance
-from testbed.scene.shared_scene import apply_se2, se2_about
 from testbed.sim.layout import Layout
 from testbed.types import Entity, Status
 

@@ -78,11 +78,3 @@ def depth_to_points_robot(depth: np.ndarray, K: Intrinsics, T_robot_cam: np.ndar
     p = depth_to_points_optical(depth, K, stride)
     return p @ T_robot_cam[:3, :3].T + T_robot_cam[:3, 3]
 
-
-def se2_matrix(x: float, y: float, theta: float) -> np.ndarray:
-    """4x4 homogeneous transform of a planar pose."""
-    c, s = math.cos(theta), math.sin(theta)
-    T = np.eye(4)
-    T[:2, :2] = [[c, -s], [s, c]]
-    T[:2, 3] = (x, y)
-    return T

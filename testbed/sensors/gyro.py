@@ -13,7 +13,7 @@ import math
 
 import numpy as np
 
-from testbed.sensors.odometry import wrap_angle
+from testbed.geometry import wrap_angle
 from testbed.sensors.settings import GyroConfig
 
 

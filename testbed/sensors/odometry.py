@@ -24,11 +24,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from testbed.geometry import compose, wrap_angle
 from testbed.sensors.settings import NoiseConfig
-
-
-def wrap_angle(a):
-    return (np.asarray(a) + np.pi) % (2 * np.pi) - np.pi
 
 
 def arc_increment(d_left: float, d_right: float, track: float) -> np.ndarray:
@@ -38,14 +35,6 @@ def arc_increment(d_left: float, d_right: float, track: float) -> np.ndarray:
     if abs(dth) < 1e-9:
         return np.array([ds, ds * dth / 2, dth])
     return np.array([ds * math.sin(dth) / dth, ds * (1 - math.cos(dth)) / dth, dth])
-
-
-def compose(pose, delta) -> np.ndarray:
-    """pose (x, y, theta) followed by a robot-frame increment delta."""
-    x, y, th = pose
-    c, s = math.cos(th), math.sin(th)
-    return np.array([x + c * delta[0] - s * delta[1], y + s * delta[0] + c * delta[1],
-                     float(wrap_angle(th + delta[2]))])
 
 
 def decompose(delta) -> tuple[float, float, float]:
