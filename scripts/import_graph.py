@@ -15,8 +15,8 @@ import ast
 import fnmatch
 import json
 import sys
-from dataclasses import dataclass
 from pathlib import Path
+from typing import NamedTuple
 
 import networkx as nx
 
@@ -48,8 +48,7 @@ LAYERS: list[tuple[str, tuple[str, ...]]] = [
 ]
 
 
-@dataclass(frozen=True)
-class Import:
+class Import(NamedTuple):
     source: str
     target: str
     line: int
