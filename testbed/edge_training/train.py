@@ -1,4 +1,4 @@
-"""Train PiDiNet Tiny on simulated images (edge_data) and evaluate it against Canny.
+"""Train PiDiNet Tiny on simulated images (edge_training.data) and evaluate it against Canny.
 
 Training: the unconverted model (pixel-difference convs), pidinet_loss (class-weighted BCE
 over the four side maps and the fused map, lambda 1.1), Adam lr 0.005, weight decay 1e-4,
