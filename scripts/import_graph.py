@@ -24,8 +24,8 @@ ROOT = Path(__file__).resolve().parents[1]
 # folder -> the package name it is installed as (setup.py maps cli/ into testbed.cli)
 SOURCES = {"testbed": "testbed", "cli": "testbed.cli"}
 
-# Bottom first. A module takes the first layer with a pattern that matches its name; a package's
-# __init__ sits on the layer of its modules.
+# Bottom first. A module takes the layer that names it exactly, else the first layer with a
+# pattern that matches its name; a package's __init__ sits on the layer of its modules.
 LAYERS: list[tuple[str, tuple[str, ...]]] = [
     ("core", ("testbed", "testbed.types", "testbed.errors", "testbed.geometry", "testbed.settings_base",
               "testbed.*.settings", "testbed.config", "testbed.worlds_index", "testbed.assets",
@@ -40,7 +40,8 @@ LAYERS: list[tuple[str, tuple[str, ...]]] = [
     ("coordination", ("testbed.coordination", "testbed.coordination.*")),
     ("scoring", ("testbed.scoring", "testbed.scoring.*")),
     ("runtime", ("testbed.sensing", "testbed.agent", "testbed.episode", "testbed.pipeline", "testbed.pipeline.*",
-                 "testbed.modes", "testbed.modes.*", "testbed.plugins", "testbed.registry")),
+                 "testbed.robot.frame_pipeline", "testbed.modes", "testbed.modes.*", "testbed.plugins",
+                 "testbed.registry")),
     ("report", ("testbed.report", "testbed.report.*")),
     ("experiments", ("testbed.runner", "testbed.experiments", "testbed.experiments.*")),
     ("tools", ("testbed.benchmarks", "testbed.benchmarks.*", "testbed.edge_training", "testbed.edge_training.*")),
@@ -68,6 +69,10 @@ def module_files() -> dict[str, Path]:
 
 
 def layer_of(module: str) -> int | None:
+    """The layer that names the module exactly, else the lowest one with a matching pattern."""
+    for rank, (_, patterns) in enumerate(LAYERS):
+        if module in patterns:
+            return rank
     for rank, (_, patterns) in enumerate(LAYERS):
         if any(fnmatch.fnmatchcase(module, p) for p in patterns):
             return rank

@@ -48,6 +48,14 @@ def test_a_circle_and_an_upward_import_are_found(tmp_path, monkeypatch):
         ("testbed.types", "testbed.sensors.gyro", "module")]
 
 
+def test_a_module_named_exactly_takes_that_layer_over_a_pattern():
+    graph = load()
+    robot, runtime = (next(i for i, (name, _) in enumerate(graph.LAYERS) if name == n) for n in ("robot", "runtime"))
+    assert graph.layer_of("testbed.robot.diffdrive") == robot
+    assert graph.layer_of("testbed.robot.frame_pipeline") == runtime
+    assert graph.layer_of("elsewhere.module") is None
+
+
 def test_script_runs_and_exits_zero_without_circles():
     run = subprocess.run([sys.executable, str(SCRIPT)], capture_output=True, text=True)
     assert run.returncode == 0, run.stdout + run.stderr
