@@ -21,7 +21,7 @@ def localize(world, seeds, route_m, overrides, out):
     """Localization benchmark: one robot drives a fixed route on its true pose; ATE and drift
     of EKF, odometry and ICP per seed and their median, and the per-frame stage costs."""
     from testbed import config, preflight
-    from testbed.estimation.localize_bench import run_localize
+    from testbed.benchmarks.localize import run_localize
 
     for seed in range(seeds):   # every seed's world and the folder, before the first route runs
         preflight.check_world(config.load(world, overrides=list(overrides), seed=seed, robots=1))

@@ -4,8 +4,9 @@ import numpy as np
 import pybullet as p
 import pytest
 
-from testbed.perception import edge_data, edge_train, pidinet
-from testbed.perception.edge_eval import canny_best, ods_ois
+from testbed.edge_training import data as edge_data, train as edge_train
+from testbed.edge_training.evaluate import canny_best, ods_ois
+from testbed.perception import pidinet
 from testbed.sim import textures
 
 
