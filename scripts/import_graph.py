@@ -43,7 +43,8 @@ LAYERS: list[tuple[str, tuple[str, ...]]] = [
                  "testbed.robot.frame_pipeline", "testbed.modes", "testbed.modes.*", "testbed.plugins",
                  "testbed.registry")),
     ("report", ("testbed.report", "testbed.report.*")),
-    ("experiments", ("testbed.runner", "testbed.experiments", "testbed.experiments.*")),
+    ("viz", ("testbed.viz", "testbed.viz.*")),
+    ("experiments", ("testbed.preflight", "testbed.runner", "testbed.experiments", "testbed.experiments.*")),
     ("tools", ("testbed.benchmarks", "testbed.benchmarks.*", "testbed.edge_training", "testbed.edge_training.*")),
     ("cli", ("testbed.cli", "testbed.cli.*", "testbed.__main__")),
 ]

@@ -98,14 +98,14 @@ def inputs(tmp_path, monkeypatch):
 def no_episode(monkeypatch):
     """Any episode, route or sweep run that starts fails the case."""
     import testbed.episode
-    import testbed.estimation.localize_bench
+    import testbed.benchmarks.localize
     import testbed.experiments.sweep
 
     def started(*a, **k):
         raise AssertionError("an episode started: the input was not refused before")
 
     monkeypatch.setattr(testbed.episode.Episode, "__init__", started)
-    monkeypatch.setattr(testbed.estimation.localize_bench, "run_seed", started)
+    monkeypatch.setattr(testbed.benchmarks.localize, "run_seed", started)
     monkeypatch.setattr(testbed.experiments.sweep, "run_one", started)
 
 
