@@ -8,8 +8,9 @@ from hypothesis import given, settings, strategies as st
 from hypothesis.extra import numpy as hnp
 
 from testbed.comms import codec
-from testbed.comms.codec import (CodecError, Inbox, ReplayFilter, anchor_layout, decode, encode,
-                                 message_kind_bits, packet_kind, split_packet)
+from testbed.comms.codec import (CodecError, anchor_layout, decode, encode, message_kind_bits, packet_kind,
+                                 split_packet)
+from testbed.comms.inbox import Inbox, ReplayFilter
 from testbed.comms.messages import (Anchors, Claim, EdgeMask, Fragment, Header, Heartbeat,
                                     RawPayload, SemanticUpdate, StatusChange)
 from testbed.types import Entity, Status
@@ -237,10 +238,10 @@ def test_hmac_wrong_key_missing_key_and_unexpected_tag_rejected():
     m = Claim(Header(1, 5, 2.0), 7, 1, 2.0, 3.5)
     tagged = encode(m, key=b"team")
     assert decode(tagged, key=b"team") == decode(encode(decode(tagged, key=b"team"), key=b"team"), key=b"team")
-    for key, packet in ((b"other", tagged), (None, tagged), (b"team", encode(m))):
+    for key, packet, why in ((b"other", tagged, "hmac"), (None, tagged, "hmac"), (b"team", encode(m), "untagged")):
         with pytest.raises(CodecError) as e:
             decode(packet, key=key)
-        assert e.value.reason == "hmac"
+        assert e.value.reason == why
     with pytest.raises(CodecError):
         decode(encode(m, key=b"team", hmac_bytes=16), key=b"team", hmac_bytes=8)
     assert len(encode(m, key=b"team", hmac_bytes=16)) == len(encode(m)) + 16
@@ -336,10 +337,10 @@ def test_inbox_reassembles_rejects_replays_and_counts():
     rng = np.random.default_rng(5)
     m = sample_update(rng, sparse=False)
     packet = encode(m, key=b"k")
-    frags = split_packet(packet, 2, 17, 1500)
+    frags = split_packet(packet, 2, 17, 1500, key=b"k")
     assert len(frags) > 5 and all(len(f) <= 1500 for f in frags)
     assert all(packet_kind(f) == "semantic" for f in frags)
-    inbox = Inbox(key=b"k")
+    inbox = Inbox(0, 3, key=b"k")
     got = [inbox.receive(0, f) for f in reversed(frags)]   # any order
     assert all(g is None for g in got[:-1])
     assert got[-1] == decode(packet, key=b"k")
@@ -353,7 +354,7 @@ def test_inbox_reassembles_rejects_replays_and_counts():
 
 
 def test_incomplete_fragments_expire():
-    inbox = Inbox(timeout_steps=3)
+    inbox = Inbox(0, 2, timeout_steps=3)
     frags = split_packet(encode(RawPayload(Header(1, 1, 0.0), cloud=np.zeros((200, 3)))), 1, 0, 500)
     for f in frags[:-1]:
         assert inbox.receive(0, f) is None

@@ -2,7 +2,8 @@
 import numpy as np
 from hypothesis import given, settings, strategies as st
 
-from testbed.comms.codec import Inbox, decode, encode
+from testbed.comms.codec import decode, encode
+from testbed.comms.inbox import Inbox
 from testbed.comms.messages import Anchors, Claim, EdgeMask, Header, Heartbeat, SemanticUpdate
 from testbed.comms.scheduler import Priority, Scheduler, priority_for
 from testbed.comms.settings import ChannelConfig
@@ -147,10 +148,10 @@ def test_fragmented_semantic_update_reassembles_at_receiver():
     m = SemanticUpdate(Header(1, 42, 2.0), EdgeMask(rng.random((256, 256)) < 0.5, 0.05),
                        Anchors(rng.uniform(0, 20, (1200, 3)), rng.random(1200)))
     packet = encode(m, key=b"k")
-    s = Scheduler(20_000, 2)                                     # 2,500 bytes a step
+    s = Scheduler(20_000, 2, key=b"k")                           # 2,500 bytes a step
     s.enqueue(1, packet, "E4", tag="m")
     s.enqueue(0, encode(Claim(Header(0, 1, 2.0), 5, 0, 2.0, 1.0), key=b"k"), "claim", tag="c")
-    inbox = Inbox(key=b"k")
+    inbox = Inbox(2, 3, key=b"k")     # robot 2 hears robots 0 and 1
     got, steps, fragments = [], 0, 0
     while s.queued():
         out = s.schedule(steps)
@@ -158,7 +159,7 @@ def test_fragmented_semantic_update_reassembles_at_receiver():
         fragments += sum(p[1] == 6 for _, p in out)
         got += [x for _, p in out if (x := inbox.receive(steps, p)) is not None]
         steps += 1
-    assert steps > 6 and fragments == -(-len(packet) // (2500 - 15))   # really split over steps
+    assert steps > 6 and fragments == -(-len(packet) // (2500 - 15 - 8))   # really split over steps
     assert isinstance(got[0], Claim)
     assert got[1] == decode(packet, key=b"k")
 

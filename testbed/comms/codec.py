@@ -5,8 +5,16 @@ Packet layout (all integers big-endian):
     version u8 | type u8 | tag length u8 | body ... | HMAC tag (tag length bytes) | CRC32 u32
 
 The CRC (zlib.crc32) covers every byte before it, the truncated HMAC-SHA256 tag (team key)
-every byte before the tag. Fragments are never tagged: the packet they carry is, and it is
-verified once reassembled. Decoding anything malformed raises CodecError and nothing else.
+every byte before the tag. With a key every packet is tagged, fragments included (each one, so
+a forged fragment is refused on arrival; the packet they carry is tagged as well and verified
+again once reassembled). Decoding anything malformed raises CodecError and nothing else.
+
+Bounded decoding: `max_bytes` (comms.max_message_bytes) caps the packet, every section's
+declared plain size when the section is compressed, every inflated zlib stream and the anchor
+count (32 decoded bytes an anchor), all checked before anything of that size is allocated; a
+plain section's bytes are in the packet itself. So no decode allocates more than a few times
+the packet or 8 * max_bytes (a mask's cells, one byte each). The encoder keeps to the same
+bounds: a section whose compressed form would inflate beyond them goes plain.
 
 Quantisation (decoded values are exactly these; re-encoding a decoded message gives the same
 bytes, and every rounding below is to the nearest step, so the error is at most half a step):
@@ -52,6 +60,7 @@ from collections import Counter
 
 import numpy as np
 
+from testbed.comms.settings import MAX_MESSAGE_BYTES
 from testbed.comms.messages import (FORMAT_VERSION, Anchors, Claim, EdgeMask, Fragment, Header,
                                     Heartbeat, RawPayload, SemanticUpdate, StatusChange)
 from testbed.types import Entity, Status
@@ -70,7 +79,8 @@ TYPE_SEMANTIC, TYPE_CLAIM, TYPE_STATUS, TYPE_HEARTBEAT, TYPE_RAW, TYPE_FRAGMENT 
 KIND_NAMES = {TYPE_SEMANTIC: "semantic", TYPE_CLAIM: "claim", TYPE_STATUS: "status",
               TYPE_HEARTBEAT: "heartbeat", TYPE_RAW: "raw", TYPE_FRAGMENT: "fragment"}
 SECTIONS = ("header", "edges", "anchors", "objects", "claims", "status", "raw", "fragment")
-MAX_PACKET_BYTES = 64 << 20      # nothing this testbed sends comes close
+MAX_PACKET_BYTES = MAX_MESSAGE_BYTES   # the default bound (comms.max_message_bytes)
+ANCHOR_DECODED_BYTES = 32              # a decoded anchor: 3 float64 and a float64 confidence
 
 _PRELUDE = struct.Struct(">BBB")                 # version, type, tag length
 _CRC = struct.Struct(">I")
@@ -93,7 +103,7 @@ _TRIU = np.triu_indices(3)
 OBJ_STEP_M = 0.01
 SIGMA_STEP_M = 0.001
 THETA_STEP = 2 * math.pi / 65536
-FRAGMENT_OVERHEAD = _PRELUDE.size + _FRAGMENT.size + _CRC.size
+FRAGMENT_OVERHEAD = _PRELUDE.size + _FRAGMENT.size + _CRC.size   # plus the tag when keyed
 PLAIN, ZLIB, FILTERED = 0, 1, 2   # FILTERED: the section's own transform, then zlib
 SPLIT_CELLS = (16, 20, 25, 32)   # coarse cell sides tried for anchors, in grid steps
 F16_MAX = 65504.0
@@ -146,8 +156,8 @@ def _label_bytes(label: str) -> bytes:
 class _Reader:
     """Bounds-checked cursor over the body: reading past the end is a CodecError."""
 
-    def __init__(self, buf: memoryview):
-        self.buf, self.pos = buf, 0
+    def __init__(self, buf: memoryview, limit: int = MAX_MESSAGE_BYTES):
+        self.buf, self.pos, self.limit = buf, 0, limit
 
     def take(self, n: int) -> memoryview:
         if n < 0 or self.pos + n > len(self.buf):
@@ -173,10 +183,11 @@ class _Reader:
 
 # ---------------------------------------------------------------- sections
 
-def _section(plain: bytes, compress: bool, filtered=None) -> bytes:
-    """The shortest of plain, zlib and filtered() (the section's own transform, zlib'd)."""
+def _section(plain: bytes, compress: bool, filtered=None, limit: int = MAX_MESSAGE_BYTES) -> bytes:
+    """The shortest of plain, zlib and filtered() (the section's own transform, zlib'd, or None
+    where it would inflate beyond limit). Beyond limit only plain is decodable."""
     enc, data = PLAIN, plain
-    if compress:
+    if compress and len(plain) <= limit:
         for e, d in ((ZLIB, lambda: zlib.compress(plain, 9)), (FILTERED, filtered)):
             if d is not None and len(out := d()) < len(data):
                 enc, data = e, out
@@ -195,10 +206,22 @@ def _inflate(data, limit: int, exact: bool = False) -> bytes:
     return out
 
 
-def _read_section(r: _Reader, expected: int, unfilter=None) -> bytes:
-    """A section's plain bytes (the decoder knows their size); unfilter(data) undoes FILTERED."""
+def _section_head(r: _Reader, expected: int) -> tuple[int, memoryview]:
+    """A section's encoding and stored bytes; a compressed one may not declare more than the limit."""
     enc, n = r.unpack(_SECTION)
     data = r.take(n)
+    if enc != PLAIN and expected > r.limit:
+        raise CodecError(f"compressed section declares {expected} bytes, over the limit {r.limit}", "oversized")
+    return enc, data
+
+
+def _read_section(r: _Reader, expected: int, unfilter=None) -> bytes:
+    """A section's plain bytes (the decoder knows their size); unfilter(data) undoes FILTERED."""
+    return _plain_bytes(*_section_head(r, expected), expected, unfilter)
+
+
+def _plain_bytes(enc: int, data: memoryview, expected: int, unfilter=None) -> bytes:
+    n = len(data)
     if enc == PLAIN:
         if n != expected:
             raise CodecError(f"section holds {n} bytes, expected {expected}")
@@ -226,8 +249,9 @@ def _planes(values: np.ndarray, nbytes: int) -> bytes:
 
 def _unplanes(data: bytes, n: int, nbytes: int) -> np.ndarray:
     out = np.zeros(n, np.uint64)
-    for row in np.frombuffer(data, np.uint8).reshape(nbytes, n):
-        out = out << np.uint64(8) | row.astype(np.uint64)
+    for row in np.frombuffer(data, np.uint8).reshape(nbytes, n):   # in place: one array of n
+        np.left_shift(out, np.uint64(8), out=out)
+        np.bitwise_or(out, row, out=out)
     return out
 
 
@@ -238,15 +262,23 @@ def _bits(values: np.ndarray, nbits: int) -> np.ndarray:
 
 
 def _unbits(bits: np.ndarray, n: int, nbits: int) -> np.ndarray:
-    weights = np.left_shift(np.int64(1), np.arange(nbits - 1, -1, -1, dtype=np.int64))
-    return bits.reshape(n, nbits).astype(np.int64) @ weights
+    """n values of nbits bits each (most significant first), one column at a time (no n x nbits int64)."""
+    cols = bits.reshape(n, nbits)
+    out = np.zeros(n, np.int64)
+    for j in range(nbits):
+        np.left_shift(out, 1, out=out)
+        np.bitwise_or(out, cols[:, j], out=out)
+    return out
 
 
 def _unpack_exact(data: bytes, nbits: int) -> np.ndarray:
-    bits = np.unpackbits(np.frombuffer(data, np.uint8))
-    if bits[nbits:].any():
+    """The first nbits bits of data (as 0/1 uint8); the padding after them must be zero."""
+    raw = np.frombuffer(data, np.uint8)
+    if len(raw) != (nbits + 7) // 8:
+        raise CodecError("section has the wrong size")
+    if nbits % 8 and raw[-1] & (0xFF >> nbits % 8):
         raise CodecError("nonzero padding bits")
-    return bits[:nbits]
+    return np.unpackbits(raw, count=nbits)
 
 
 # header ------------------------------------------------------------------
@@ -276,7 +308,7 @@ def _dec_header(r: _Reader, version: int) -> Header:
 
 # edges -------------------------------------------------------------------
 
-def _enc_edges(e: EdgeMask, compress: bool) -> bytes:
+def _enc_edges(e: EdgeMask, compress: bool, limit: int = MAX_MESSAGE_BYTES) -> bytes:
     m = np.asarray(e.mask)
     if m.dtype != np.bool_ or m.ndim != 2 or not (1 <= m.shape[0] <= 65535 and 1 <= m.shape[1] <= 65535):
         raise CodecError("edge mask must be a 2D bool array, sides 1..65535", "encode")
@@ -286,23 +318,30 @@ def _enc_edges(e: EdgeMask, compress: bool) -> bytes:
     head = _EDGES.pack(m.shape[0], m.shape[1], cell, _f32(e.origin_x, "origin_x"),
                        _f32(e.origin_y, "origin_y"), _f32(e.yaw, "yaw"))
 
-    def gaps() -> bytes:     # FILTERED: the gaps between set cells, row-major
-        return zlib.compress(_planes(np.diff(np.flatnonzero(m), prepend=-1) - 1, _nbytes(m.size - 1)), 9)
-    return head + _section(np.packbits(m, axis=None).tobytes(), compress, gaps)
+    def gaps() -> bytes | None:     # FILTERED: the gaps between set cells, row-major
+        set_cells = np.flatnonzero(m)
+        w = _nbytes(m.size - 1)
+        if w * len(set_cells) > limit:
+            return None
+        return zlib.compress(_planes(np.diff(set_cells, prepend=-1) - 1, w), 9)
+    return head + _section(np.packbits(m, axis=None).tobytes(), compress, gaps, limit)
 
 
-def _mask_from_gaps(data: bytes, size: int) -> bytes:
-    """The packed plain mask of `size` cells from its FILTERED section (gaps between set cells)."""
+def _mask_from_gaps(data, size: int, limit: int) -> np.ndarray:
+    """The flat bool mask of `size` cells from its FILTERED section (gaps between set cells)."""
     w = _nbytes(size - 1)
-    raw = _inflate(data, w * size)
+    raw = _inflate(data, min(w * size, limit))
     if len(raw) % w:
         raise CodecError("gap planes have the wrong size")
-    gaps = _unplanes(raw, len(raw) // w, w)
-    if float(gaps.astype(np.float64).sum()) + len(gaps) > size:
+    pos = _unplanes(raw, len(raw) // w, w)          # each gap < 2^32, at most 2^26 of them: no overflow
+    np.add(pos, np.uint64(1), out=pos)
+    np.cumsum(pos, out=pos)
+    np.subtract(pos, np.uint64(1), out=pos)          # the set cells' indices, increasing
+    if len(pos) and pos[-1] >= size:
         raise CodecError("edge cells beyond the mask")
-    flat = np.zeros(size, np.uint8)
-    flat[(np.cumsum(gaps + np.uint64(1)) - np.uint64(1)).astype(np.int64)] = 1
-    return np.packbits(flat).tobytes()
+    flat = np.zeros(size, bool)
+    flat[pos] = True
+    return flat
 
 
 def _dec_edges(r: _Reader) -> EdgeMask:
@@ -310,9 +349,13 @@ def _dec_edges(r: _Reader) -> EdgeMask:
     _finite((cell, ox, oy, yaw), "edge mask")
     if h == 0 or w == 0 or cell <= 0:
         raise CodecError("bad edge mask geometry")
-    data = _read_section(r, (h * w + 7) // 8, lambda d: _mask_from_gaps(d, h * w))
-    mask = _unpack_exact(data, h * w).reshape(h, w).astype(bool)
-    return EdgeMask(mask, cell, ox, oy, yaw)
+    packed = (h * w + 7) // 8
+    enc, data = _section_head(r, packed)
+    if enc == FILTERED:
+        flat = _mask_from_gaps(data, h * w, r.limit)
+    else:
+        flat = _unpack_exact(_plain_bytes(enc, data, packed), h * w).view(bool)
+    return EdgeMask(flat.reshape(h, w), cell, ox, oy, yaw)
 
 
 # anchors -----------------------------------------------------------------
@@ -338,12 +381,14 @@ def on_anchor_grid(points: np.ndarray, step_m: float) -> np.ndarray:
     return np.round(np.asarray(points, dtype=np.float64) / step) * step
 
 
-def _enc_anchors(a: Anchors, compress: bool) -> bytes:
+def _enc_anchors(a: Anchors, compress: bool, limit: int = MAX_MESSAGE_BYTES) -> bytes:
     pts = np.asarray(a.points, dtype=np.float64)
     conf = np.asarray(a.conf, dtype=np.float64)
     n = len(pts)
-    if pts.shape != (n, 3) or conf.shape != (n,) or n > 2**32 - 1:
+    if pts.shape != (n, 3) or conf.shape != (n,):
         raise CodecError("anchors need points (N, 3) and conf (N,)", "encode")
+    if n * ANCHOR_DECODED_BYTES > limit:
+        raise CodecError(f"{n} anchors are over the limit of {limit // ANCHOR_DECODED_BYTES} a message", "encode")
     xy, zb, cb = (_int(v, 0, 64, "anchor bits") for v in (a.xy_bits, a.z_bits, a.conf_bits))
     _check_layout(xy, zb, cb)
     step = _f32(a.step_m, "step_m")
@@ -362,9 +407,10 @@ def _enc_anchors(a: Anchors, compress: bool) -> bytes:
     cq = np.round(conf * ((1 << cb) - 1)).astype(np.int64)
     head = _ANCHORS.pack(n, step, xy, zb, cb, *(int(o) for o in origin))
 
-    def split() -> bytes:
-        return min((_split_anchors(off, origin, cq, (xy, zb, cb), k) for k in SPLIT_CELLS), key=len)
-    return head + _section(_anchor_stream(off, cq, (xy, zb, cb)), compress, split)
+    def split() -> bytes | None:
+        ks = [k for k in SPLIT_CELLS if n * _split_bytes((xy, zb, cb), k) <= limit]
+        return min((_split_anchors(off, origin, cq, (xy, zb, cb), k) for k in ks), key=len) if ks else None
+    return head + _section(_anchor_stream(off, cq, (xy, zb, cb)), compress, split, limit)
 
 
 def _anchor_stream(off: np.ndarray, cq: np.ndarray, layout) -> bytes:
@@ -380,6 +426,12 @@ def _split_widths(layout, k: int) -> tuple[list[int], int, int]:
     return [_nbytes(((1 << b) - 1) // k + 1) for b in (xy, xy, zb)], _nbytes(k - 1), _nbytes((1 << cb) - 1)
 
 
+def _split_bytes(layout, k: int) -> int:
+    """Inflated bytes an anchor takes in the FILTERED anchor section with cell side k."""
+    qw, rw, cw = _split_widths(layout, k)
+    return sum(qw) + 3 * rw + cw
+
+
 def _split_anchors(off: np.ndarray, origin: np.ndarray, cq: np.ndarray, layout, k: int) -> bytes:
     """FILTERED anchors: k, then zlib of the coarse cells' deltas, the remainders and the
     confidences as byte planes. Grid index v = (v // k) * k + v % k; cells count from origin's."""
@@ -391,13 +443,15 @@ def _split_anchors(off: np.ndarray, origin: np.ndarray, cq: np.ndarray, layout, 
     return bytes([k]) + zlib.compress(b"".join(planes), 9)
 
 
-def _unsplit_anchors(data: bytes, n: int, origin: np.ndarray, layout) -> bytes:
+def _unsplit_anchors(data: bytes, n: int, origin: np.ndarray, layout, limit: int) -> bytes:
     """The plain section of n anchors from their FILTERED one."""
     if not data or data[0] < 2:
         raise CodecError("bad anchor cell size")
     k = data[0]
     qw, rw, cw = _split_widths(layout, k)
     sizes = [n * w for w in (*qw, rw, rw, rw, cw)]
+    if sum(sizes) > limit:
+        raise CodecError("filtered anchors would inflate over the limit", "oversized")
     raw = _inflate(data[1:], sum(sizes), exact=True)
     ends = np.cumsum(sizes)
     field = [_unplanes(raw[e - s:e], n, w) for e, s, w in zip(ends, sizes, (*qw, rw, rw, rw, cw))]
@@ -419,9 +473,11 @@ def _dec_anchors(r: _Reader) -> Anchors:
     _check_layout(xy, zb, cb)
     if not (math.isfinite(step) and step > 0):
         raise CodecError("bad anchor step")
+    if n * ANCHOR_DECODED_BYTES > r.limit:
+        raise CodecError(f"{n} anchors declared, over the limit", "oversized")
     per = 2 * xy + zb + cb
     origin = np.array([ox, oy, oz], np.int64)
-    plain = _read_section(r, (n * per + 7) // 8, lambda d: _unsplit_anchors(d, n, origin, (xy, zb, cb)))
+    plain = _read_section(r, (n * per + 7) // 8, lambda d: _unsplit_anchors(d, n, origin, (xy, zb, cb), r.limit))
     bits = _unpack_exact(plain, n * per)
     cuts = np.cumsum([0, n * xy, n * xy, n * zb])
     off = np.stack([_unbits(bits[cuts[0]:cuts[1]], n, xy), _unbits(bits[cuts[1]:cuts[2]], n, xy),
@@ -523,7 +579,7 @@ def _dec_raw(r: _Reader, header: Header) -> RawPayload:
 
 # ---------------------------------------------------------------- messages
 
-def _parts(msg, compress: bool) -> tuple[int, list[tuple[str, bytes]]]:
+def _parts(msg, compress: bool, limit: int) -> tuple[int, list[tuple[str, bytes]]]:
     """The message as (type byte, [(section name, bytes), ...]) without prelude/tag/CRC."""
     if isinstance(msg, Fragment):
         inner = _int(msg.inner_type, 1, TYPE_FRAGMENT - 1, "inner_type")
@@ -538,9 +594,9 @@ def _parts(msg, compress: bool) -> tuple[int, list[tuple[str, bytes]]]:
         present = (msg.edges is not None) | (msg.anchors is not None) << 1
         parts = [("header", hdr + bytes([present]))]
         if msg.edges is not None:
-            parts.append(("edges", _enc_edges(msg.edges, compress)))
+            parts.append(("edges", _enc_edges(msg.edges, compress, limit)))
         if msg.anchors is not None:
-            parts.append(("anchors", _enc_anchors(msg.anchors, compress)))
+            parts.append(("anchors", _enc_anchors(msg.anchors, compress, limit)))
         return TYPE_SEMANTIC, parts + [("objects", _enc_objects(msg.objects))]
     if isinstance(msg, Claim):
         body = _CLAIM.pack(_int(msg.entity_id, 0, 2**32 - 1, "entity_id"), _int(msg.claimer, 0, 255, "claimer"),
@@ -608,24 +664,27 @@ def _tag(key: bytes, data: bytes, n: int) -> bytes:
     return hmac.new(key, data, hashlib.sha256).digest()[:n]
 
 
-def encode(msg, key: bytes | None = None, hmac_bytes: int = 8, compress: bool = True) -> bytes:
-    """The packet for msg. key: team key for a truncated HMAC-SHA256 tag (none if empty)."""
-    return encode_sized(msg, key, hmac_bytes, compress)[0]
+def encode(msg, key: bytes | None = None, hmac_bytes: int = 8, compress: bool = True,
+           max_bytes: int = MAX_MESSAGE_BYTES) -> bytes:
+    """The packet for msg. key: team key for a truncated HMAC-SHA256 tag (none if empty).
+    max_bytes: the receivers' bound (comms.max_message_bytes)."""
+    return encode_sized(msg, key, hmac_bytes, compress, max_bytes)[0]
 
 
-def encode_sized(msg, key: bytes | None = None, hmac_bytes: int = 8, compress: bool = True) -> tuple[bytes, dict]:
+def encode_sized(msg, key: bytes | None = None, hmac_bytes: int = 8, compress: bool = True,
+                 max_bytes: int = MAX_MESSAGE_BYTES) -> tuple[bytes, dict]:
     """The packet and its bits by section (message_kind_bits), from one encoding."""
     try:
-        kind, parts = _parts(msg, compress)
+        kind, parts = _parts(msg, compress, max_bytes)
     except (struct.error, OverflowError, ValueError, TypeError, AttributeError) as e:
         raise CodecError(f"cannot encode {type(msg).__name__}: {e}", "encode") from None
     key = _key(key)
-    tag_len = 0 if key is None or kind == TYPE_FRAGMENT else _int(hmac_bytes, 4, 32, "hmac_bytes")
+    tag_len = 0 if key is None else _int(hmac_bytes, 4, 32, "hmac_bytes")
     data = _PRELUDE.pack(FORMAT_VERSION, kind, tag_len) + b"".join(b for _, b in parts)
     if tag_len:
         data += _tag(key, data, tag_len)
-    if len(data) + _CRC.size > MAX_PACKET_BYTES:
-        raise CodecError("packet too large", "encode")
+    if len(data) + _CRC.size > max_bytes:
+        raise CodecError(f"packet of {len(data) + _CRC.size} bytes, over the limit {max_bytes}", "encode")
     bits = dict.fromkeys(SECTIONS, 0)
     bits["header"] = 8 * (_PRELUDE.size + tag_len + _CRC.size)
     for name, b in parts:
@@ -633,23 +692,24 @@ def encode_sized(msg, key: bytes | None = None, hmac_bytes: int = 8, compress: b
     return data + _CRC.pack(zlib.crc32(data)), bits
 
 
-def decode(data, key: bytes | None = None, hmac_bytes: int = 8):
-    """The message in a packet; CodecError for anything not a valid packet (and nothing else)."""
+def decode(data, key: bytes | None = None, hmac_bytes: int = 8, max_bytes: int = MAX_MESSAGE_BYTES):
+    """The message in a packet; CodecError for anything not a valid packet (and nothing else).
+    With a key, only a packet tagged under it; without, only an untagged one."""
     try:
-        return _decode(data, _key(key), hmac_bytes)
+        return _decode(data, _key(key), hmac_bytes, max_bytes)
     except CodecError:
         raise
     except Exception as e:  # safety net: a parser slip must not leak another exception type
         raise CodecError(f"malformed packet: {e!r}") from None
 
 
-def _decode(data, key: bytes | None, hmac_bytes: int):
+def _decode(data, key: bytes | None, hmac_bytes: int, max_bytes: int):
     if not isinstance(data, (bytes, bytearray, memoryview)):
         raise CodecError("packet must be bytes")
+    if len(data) > max_bytes:
+        raise CodecError("packet too large", "oversized")
     buf = bytes(data)
     n = len(buf)
-    if n > MAX_PACKET_BYTES:
-        raise CodecError("packet too large", "oversized")
     if n < _PRELUDE.size + _CRC.size:
         raise CodecError("packet too short", "truncated")
     if zlib.crc32(buf[:-_CRC.size]) != _CRC.unpack(buf[-_CRC.size:])[0]:
@@ -662,15 +722,14 @@ def _decode(data, key: bytes | None, hmac_bytes: int):
     end = n - _CRC.size - tag_len
     if end < _PRELUDE.size:
         raise CodecError("packet shorter than its tag", "truncated")
-    if kind == TYPE_FRAGMENT:
-        if tag_len:
-            raise CodecError("fragments carry no tag")
-    elif key is not None:
-        if tag_len != hmac_bytes or not hmac.compare_digest(buf[end:end + tag_len], _tag(key, buf[:end], tag_len)):
+    if key is not None:
+        if tag_len != hmac_bytes:
+            raise CodecError("untagged packet" if not tag_len else "wrong tag length", "untagged" if not tag_len else "hmac")
+        if not hmac.compare_digest(buf[end:end + tag_len], _tag(key, buf[:end], tag_len)):
             raise CodecError("HMAC mismatch", "hmac")
     elif tag_len:
         raise CodecError("tagged packet but no key", "hmac")
-    r = _Reader(memoryview(buf)[_PRELUDE.size:end])
+    r = _Reader(memoryview(buf)[_PRELUDE.size:end], max_bytes)
     msg = _dec_body(kind, r, version)
     r.done()
     return msg
@@ -695,115 +754,19 @@ def packet_kind(data: bytes) -> str:
 
 # ---------------------------------------------------------------- fragments
 
-def split_packet(packet: bytes, robot_id: int, msg_id: int, max_bytes: int) -> list[bytes]:
-    """The packet itself if it fits in max_bytes, else fragments of at most max_bytes each."""
+def split_packet(packet: bytes, robot_id: int, msg_id: int, max_bytes: int,
+                 key: bytes | None = None, hmac_bytes: int = 8) -> list[bytes]:
+    """The packet itself if it fits in max_bytes, else fragments of at most max_bytes each,
+    each tagged under key (when given) as any packet is."""
     if len(packet) <= max_bytes:
         return [packet]
-    chunk = max_bytes - FRAGMENT_OVERHEAD
+    key = _key(key)
+    chunk = max_bytes - FRAGMENT_OVERHEAD - (0 if key is None else hmac_bytes)
     if chunk < 1:
         raise ValueError(f"max_bytes {max_bytes} leaves no room after the fragment header")
     count = -(-len(packet) // chunk)
     if count > 65535:
         raise CodecError("too many fragments", "encode")
-    return [encode(Fragment(robot_id, msg_id & 0xFFFF, i, count, packet[1], packet[i * chunk:(i + 1) * chunk]))
+    return [encode(Fragment(robot_id, msg_id & 0xFFFF, i, count, packet[1], packet[i * chunk:(i + 1) * chunk]),
+                   key, hmac_bytes, max_bytes=max(len(packet), MAX_MESSAGE_BYTES))
             for i in range(count)]
-
-
-class Reassembler:
-    """Collects fragments per (robot, message id); hands back the whole packet when complete.
-    Incomplete messages expire after timeout_steps; pending bytes are capped."""
-
-    def __init__(self, timeout_steps: int = 50, max_pending_bytes: int = 64 << 20):
-        self.timeout_steps = timeout_steps
-        self.max_pending_bytes = max_pending_bytes
-        self._pending: dict[tuple[int, int], dict] = {}
-        self.expired = 0
-
-    def push(self, step: int, frag: Fragment) -> bytes | None:
-        self._expire(step)
-        key = (frag.robot_id, frag.msg_id)
-        entry = self._pending.get(key)
-        if entry is None or entry["count"] != frag.count or entry["inner"] != frag.inner_type:
-            entry = {"count": frag.count, "inner": frag.inner_type, "first": step, "pieces": {}, "size": 0}
-            self._pending[key] = entry   # a reused message id replaces the stale entry
-        if frag.index not in entry["pieces"]:
-            entry["pieces"][frag.index] = frag.data
-            entry["size"] += len(frag.data)
-        if len(entry["pieces"]) == entry["count"]:
-            del self._pending[key]
-            return b"".join(entry["pieces"][i] for i in range(entry["count"]))
-        self._cap()
-        return None
-
-    def _expire(self, step: int) -> None:
-        for key in [k for k, e in self._pending.items() if step - e["first"] > self.timeout_steps]:
-            del self._pending[key]
-            self.expired += 1
-
-    def _cap(self) -> None:
-        while sum(e["size"] for e in self._pending.values()) > self.max_pending_bytes:
-            oldest = min(self._pending, key=lambda k: self._pending[k]["first"])
-            del self._pending[oldest]
-            self.expired += 1
-
-
-# ---------------------------------------------------------------- receiving
-
-class ReplayFilter:
-    """Per receiver: accept each (robot id, sequence number) once, and nothing older than
-    `window` below the highest number seen from that robot (a sliding bitmap, as in IPsec).
-    The first packet from a robot is accepted whatever its number. Senders number every packet
-    they encode from one counter per robot; gaps (superseded or dropped packets) are fine."""
-
-    def __init__(self, window: int = 1024):
-        self.window = window
-        self._hi: dict[int, int] = {}
-        self._seen: dict[int, int] = {}   # bit i set: seq hi - i seen
-
-    def accept(self, robot_id: int, seq: int) -> bool:
-        hi = self._hi.get(robot_id)
-        if hi is None or seq > hi:
-            shift = 0 if hi is None else seq - hi
-            seen = 0 if hi is None or shift >= self.window else self._seen[robot_id] << shift
-            self._hi[robot_id], self._seen[robot_id] = seq, (seen | 1) & ((1 << self.window) - 1)
-            return True
-        age = hi - seq
-        if age >= self.window or self._seen[robot_id] >> age & 1:
-            return False
-        self._seen[robot_id] |= 1 << age
-        return True
-
-
-class Inbox:
-    """One receiver's front door: packet bytes in, verified messages out. Checks CRC and HMAC,
-    reassembles fragments, drops replays; counts each rejection by reason."""
-
-    def __init__(self, key: bytes | None = None, hmac_bytes: int = 8, window: int = 1024,
-                 timeout_steps: int = 50):
-        self.key, self.hmac_bytes = _key(key), hmac_bytes
-        self.replay = ReplayFilter(window)
-        self.fragments = Reassembler(timeout_steps)
-        self.rejected: Counter = Counter()
-
-    @classmethod
-    def from_config(cls, comms) -> "Inbox":
-        return cls(comms.hmac_key, comms.hmac_bytes, comms.replay_window, comms.reassembly_timeout_steps)
-
-    def receive(self, step: int, data: bytes):
-        """The message, or None if rejected or still waiting for fragments."""
-        try:
-            msg = decode(data, self.key, self.hmac_bytes)
-            if isinstance(msg, Fragment):
-                whole = self.fragments.push(step, msg)
-                if whole is None:
-                    return None
-                msg = decode(whole, self.key, self.hmac_bytes)
-                if isinstance(msg, Fragment):
-                    raise CodecError("fragment inside a fragment")
-        except CodecError as e:
-            self.rejected[e.reason] += 1
-            return None
-        if not self.replay.accept(msg.header.robot_id, msg.header.seq):
-            self.rejected["replay"] += 1
-            return None
-        return msg

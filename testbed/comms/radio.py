@@ -8,7 +8,9 @@ from collections import Counter
 import numpy as np
 
 from testbed.comms.channel import Channel
-from testbed.comms.codec import Inbox, encode_sized, packet_kind
+from testbed.comms.codec import encode_sized, packet_kind
+from testbed.comms.inbox import Inbox
+from testbed.comms.keys import team_key
 from testbed.comms.packet_log import PacketLog, Posted
 from testbed.comms.scheduler import Scheduler
 from testbed.config import Config
@@ -20,14 +22,15 @@ class Radio:
         """log_path: where to stream packets.parquet to (None: the log stays in memory)."""
         self.cfg = cfg
         cc = cfg.comms
-        self.key = cc.hmac_key.encode() if cc.hmac_key else None
-        self.hmac_bytes = cc.hmac_bytes
+        self.key = team_key(cc.key_file) if cc.authenticate else None   # held here only, never written
+        self.hmac_bytes, self.max_bytes = cc.hmac_bytes, cc.max_message_bytes
         self.compress = cc.compress and not fifo   # raw frames go as they are
-        self.scheduler = Scheduler.from_config(cfg.channel, n_robots, "fifo" if fifo else "priority")
+        self.scheduler = Scheduler.from_config(cfg.channel, n_robots, "fifo" if fifo else "priority",
+                                               key=self.key, hmac_bytes=self.hmac_bytes)
         f = cfg.faults
         blackouts = [(f.blackout_start, f.blackout_end)] if f.blackout_start >= 0 else []
         self.channel = Channel(cfg.channel, n_robots, rng, cfg.rates.step_s, blackouts=blackouts)
-        self.inboxes = [Inbox.from_config(cc) for _ in range(n_robots)]
+        self.inboxes = [Inbox.from_config(cc, r, n_robots, self.key) for r in range(n_robots)]
         self.seq = [0] * n_robots
         self.bits_sent = 0               # bits that crossed the channel
         self.bits_by_kind = Counter()    # bits of fully sent messages, by section (header, edges, ...)
@@ -41,7 +44,7 @@ class Radio:
         return self.seq[robot]
 
     def post(self, robot: int, msg, events, key=None, tag=None) -> None:
-        packet, sections = encode_sized(msg, self.key, self.hmac_bytes, self.compress)
+        packet, sections = encode_sized(msg, self.key, self.hmac_bytes, self.compress, self.max_bytes)
         posted = Posted(tag, sections, len(packet), packet_kind(packet), self.now)
         self.scheduler.enqueue(robot, packet, events, tag=posted, key=key)
 

@@ -84,12 +84,14 @@ class _Item:
 
 class Scheduler:
     def __init__(self, bmax_bits: int, n_robots: int, mode: str = "priority", mtu_bytes: int = 0,
-                 queue_bits: int = 0):
+                 queue_bits: int = 0, key: bytes | None = None, hmac_bytes: int = 8):
+        """key, hmac_bytes: what fragments are tagged with (the team key; None: untagged)."""
         if mode not in ("priority", "fifo"):
             raise ValueError(f"unknown scheduler mode {mode!r}")
         self.bmax_bits, self.n_robots, self.mode = bmax_bits, n_robots, mode
         self.max_bytes = min(mtu_bytes or bmax_bits // 8, bmax_bits // 8)
         self.queue_bits = queue_bits
+        self._key, self._hmac_bytes = key, hmac_bytes
         n_classes = len(Priority) if mode == "priority" else 1
         self._q = [[deque() for _ in range(n_classes)] for _ in range(n_robots)]
         self._msg_id = [0] * n_robots
@@ -100,8 +102,9 @@ class Scheduler:
         self.stats: Counter = Counter()
 
     @classmethod
-    def from_config(cls, cfg: ChannelConfig, n_robots: int, mode: str = "priority") -> "Scheduler":
-        return cls(cfg.bmax_bits, n_robots, mode, cfg.mtu_bytes, cfg.queue_bits)
+    def from_config(cls, cfg: ChannelConfig, n_robots: int, mode: str = "priority",
+                    key: bytes | None = None, hmac_bytes: int = 8) -> "Scheduler":
+        return cls(cfg.bmax_bits, n_robots, mode, cfg.mtu_bytes, cfg.queue_bits, key, hmac_bytes)
 
     # ------------------------------------------------------------ queueing
 
@@ -118,7 +121,7 @@ class Scheduler:
             self._log_drop(robot, tag, "tail-drop")
             self.stats["tail-drop"] += 1
             return
-        packets = split_packet(packet, robot, self._msg_id[robot], self.max_bytes)
+        packets = split_packet(packet, robot, self._msg_id[robot], self.max_bytes, self._key, self._hmac_bytes)
         if len(packets) > 1:
             self._msg_id[robot] = (self._msg_id[robot] + 1) & 0xFFFF
         queue = self._q[robot][cls if self.mode == "priority" else 0]

@@ -1,9 +1,13 @@
 """Configuration of the radio channel and of what the robots send."""
 from typing import Literal
 
-from pydantic import Field
+from pydantic import Field, field_validator, model_validator
+
+from testbed.comms.keys import KEY_ENV, MIN_KEY_BYTES, key_source_check
 
 from testbed.settings_base import Section
+
+MAX_MESSAGE_BYTES = 4 << 20   # default bound on a packet, a reassembled message, an inflated section
 
 
 class ChannelConfig(Section):
@@ -41,8 +45,41 @@ class CommsConfig(Section):
     raw_height: int = Field(50, ge=8)
     raw_period_steps: int = Field(1, ge=1)
     compress: bool = True
-    hmac_key: str = ""
-    hmac_bytes: int = Field(8, ge=4, le=32)
+    authenticate: bool = Field(
+        True, description="tag every packet, fragments too, with HMAC-SHA256 under the team key; "
+                          "off leaves CRC32 only, which anyone can recompute")
+    hmac_bytes: int = Field(8, ge=4, le=32, description="bytes of the truncated tag; 8 (64 bits) as in "
+                                                        "common truncated-MAC profiles")
+    key_file: str = Field("", description=f"file holding the team key (at least {MIN_KEY_BYTES} bytes); "
+                                          f"empty: ${KEY_ENV}, else a random key per run")
+    hmac_key: str = Field("", exclude=True, description="no longer read; must stay empty: the key "
+                                                        "never goes in a config file")
     anchor_step_m: float = Field(0.01, gt=0, description="fixed-point resolution of anchor positions")
-    replay_window: int = Field(1024, ge=1, description="sequence numbers older than this are rejected")
-    reassembly_timeout_steps: int = Field(50, ge=1, description="incomplete fragmented messages expire")
+    replay_window: int = Field(64, ge=1, le=1024, description="per sender, sequence numbers this far "
+                                                              "below the highest accepted are rejected; 64 as in IPsec and DTLS")
+    reassembly_timeout_steps: int = Field(50, ge=1, description="incomplete fragmented messages expire "
+                                                                "after this many steps")
+    reassembly_messages: int = Field(32, ge=1, description="incomplete fragmented messages a receiver "
+                                                           "holds at once; the oldest goes first")
+    max_message_bytes: int = Field(
+        MAX_MESSAGE_BYTES, ge=4096, le=64 << 20,
+        description="largest packet, reassembled message or decompressed section a receiver "
+                    "takes, in bytes; 4 MiB: a 5,792 x 5,792 edge mask (the default 256 x 256 is 8 KiB)")
+
+    @field_validator("hmac_key")
+    @classmethod
+    def _no_key_in_config(cls, v: str) -> str:
+        if v:
+            raise ValueError(f"the team key is not read from the configuration: put it in ${KEY_ENV} "
+                             "or in a file named by comms.key_file")
+        return v
+
+    @model_validator(mode="after")
+    def _key_source_usable(self):
+        if self.authenticate:
+            key_source_check(self.key_file)
+        w, h = self.raw_width, self.raw_height
+        if 12 * w * h + 1024 > self.max_message_bytes:   # a cloud frame: 12 bytes a point
+            raise ValueError(f"a raw {w} x {h} frame does not fit comms.max_message_bytes="
+                             f"{self.max_message_bytes}")
+        return self
