@@ -71,7 +71,7 @@ class Reassembler:
         self.expired = 0
 
     def push(self, step: int, frag: Fragment) -> bytes | None:
-        self._expire(step)
+        self.expire(step)
         key = (frag.robot_id, frag.msg_id)
         if frag.msg_id in self._done.get(frag.robot_id, ()):
             raise CodecError("fragment of a message already delivered", "replay")
@@ -106,7 +106,8 @@ class Reassembler:
     def _drop(self, why: str) -> None:
         self.counts[why] += 1
 
-    def _expire(self, step: int) -> None:
+    def expire(self, step: int) -> None:
+        """Drop the incomplete messages older than timeout_steps."""
         for key in [k for k, e in self._pending.items() if step - e["first"] > self.timeout_steps]:
             del self._pending[key]
             self.expired += 1
@@ -132,6 +133,7 @@ class Inbox:
 
     def receive(self, step: int, data: bytes):
         """The message, or None if rejected or still waiting for fragments."""
+        self.fragments.expire(step)
         try:
             msg = self._verified(step, data)
         except CodecError as e:

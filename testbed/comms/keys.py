@@ -34,9 +34,10 @@ def _checked(key: bytes, where: str) -> bytes:
     return key
 
 
-def key_source_check(key_file: str) -> None:
-    """Raise ValueError (one line) if the configured source holds no usable key; a missing
-    source is fine (a random key is drawn)."""
+def key_source_check(key_file: str = "") -> None:
+    """Raise ValueError (one line) if the key source a run would use holds no usable key (none
+    at all is fine: a random key is drawn). Config validation checks comms.key_file; call this
+    before writing anything to check $TESTBED_TEAM_KEY as well."""
     if key_file:
         _checked(_from_file(key_file), key_file)
     elif (env := _from_env()) is not None:

@@ -74,10 +74,15 @@ class CommsConfig(Section):
                              "or in a file named by comms.key_file")
         return v
 
+    @field_validator("key_file")
+    @classmethod
+    def _key_file_usable(cls, v: str) -> str:
+        if v:
+            key_source_check(v)
+        return v
+
     @model_validator(mode="after")
-    def _key_source_usable(self):
-        if self.authenticate:
-            key_source_check(self.key_file)
+    def _raw_frame_fits(self):
         w, h = self.raw_width, self.raw_height
         if 12 * w * h + 1024 > self.max_message_bytes:   # a cloud frame: 12 bytes a point
             raise ValueError(f"a raw {w} x {h} frame does not fit comms.max_message_bytes="
