@@ -180,3 +180,20 @@ def test_bad_key_sources_and_a_key_in_the_config_are_config_errors(tmp_path, mon
     monkeypatch.delenv(KEY_ENV)
     assert config.load("small", overrides=["comms.hmac_key="]).comms.hmac_key == ""   # old config files load
     assert "hmac_key" not in config.dump(config.load("small"))
+
+
+def test_the_key_changes_no_metric_and_reaches_no_output_file(tmp_path, monkeypatch):
+    from testbed.runner import run_to_dir
+
+    cfg = config.load("small", overrides=["perception.mode=ideal"], mode="semantic", seed=0, max_steps=10)
+    secret = "a-distinctive-team-key-7f3a9c"
+    monkeypatch.setenv(KEY_ENV, secret)
+    with_env = run_to_dir(cfg, tmp_path / "env", plot=False)
+    monkeypatch.delenv(KEY_ENV)
+    per_run = run_to_dir(cfg, tmp_path / "random", plot=False)   # a fresh random key
+    for m in (with_env, per_run):
+        m.pop("wall_s")
+    assert with_env == per_run and with_env["comm_bits"] > 0
+    for f in (tmp_path / "env").rglob("*"):
+        if f.is_file():
+            assert secret.encode() not in f.read_bytes(), f.name
