@@ -60,8 +60,10 @@ def big_update(rng: np.random.Generator, robot: int, seq: int) -> SemanticUpdate
 class Forger:
     """Forgeries against a receiver `me` in a team of n_robots keyed with `key`."""
 
-    def __init__(self, rng: np.random.Generator, n_robots: int, me: int, key: bytes, hmac_bytes: int = 8):
+    def __init__(self, rng: np.random.Generator, n_robots: int, me: int, key: bytes, hmac_bytes: int = 8,
+                 compress: bool = True):
         self.rng, self.n, self.me, self.key, self.hmac_bytes = rng, n_robots, me, key, hmac_bytes
+        self.compress = compress
         self.heard: list[bytes] = []          # genuine packets seen on the air
 
     def _teammate(self) -> int:
@@ -71,21 +73,24 @@ class Forger:
         """A wrong key, or none (untagged)."""
         return secrets.token_bytes(32) if self.rng.random() < 0.5 else None
 
+    def _encode(self, msg, key) -> bytes:
+        return encode(msg, key, self.hmac_bytes, self.compress)
+
     def forge(self, kind: str, in_flight: list[bytes] = ()) -> bytes:
         """One forged packet of this kind; in_flight: genuine fragments of a message on its way."""
         rng = self.rng
         seq = int(rng.integers(1, 1 << 20))
         if kind == "wrong-key":
-            return encode(sample_message(rng, self._teammate(), seq), secrets.token_bytes(32), self.hmac_bytes)
+            return self._encode(sample_message(rng, self._teammate(), seq), secrets.token_bytes(32))
         if kind == "untagged":
-            return encode(sample_message(rng, self._teammate(), seq))
+            return self._encode(sample_message(rng, self._teammate(), seq), None)
         if kind == "foreign-id":
             robot = int(rng.choice([self.me, int(rng.integers(self.n, 256))]))
-            return encode(sample_message(rng, robot, seq), self.key, self.hmac_bytes)
+            return self._encode(sample_message(rng, robot, seq), self.key)
         if kind == "replayed":
             return self.heard[int(rng.integers(len(self.heard)))]
         if kind == "far-future":
-            return encode(sample_message(rng, self._teammate(), SEQ_MAX), self._outsider_key(), self.hmac_bytes)
+            return self._encode(sample_message(rng, self._teammate(), SEQ_MAX), self._outsider_key())
         if kind == "forged-fragment":
             if in_flight:
                 robot, msg_id = in_flight[0][3], int.from_bytes(in_flight[0][4:6], "big")
