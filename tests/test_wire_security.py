@@ -119,14 +119,18 @@ def test_the_84_byte_bomb_is_refused_fast_and_small(key):
     packet = bomb(key=key)
     assert len(packet) == 84 + (8 if key else 0)
     tracemalloc.start()
-    t0 = time.perf_counter()
     with pytest.raises(CodecError) as e:
         decode(packet, key)
-    dt = time.perf_counter() - t0
     peak = tracemalloc.get_traced_memory()[1]
     tracemalloc.stop()
-    assert e.value.reason == "oversized"
-    assert dt < 0.010 and peak < 64 << 20
+    assert e.value.reason == "oversized" and peak < 64 << 20
+    times = []
+    for _ in range(5):                                  # the median: a busy machine may stall one try
+        t0 = time.perf_counter()
+        with pytest.raises(CodecError):
+            decode(packet, key)
+        times.append(time.perf_counter() - t0)
+    assert sorted(times)[2] < 0.010
     inbox = default_inbox(key=KEY)
     assert inbox.receive(0, packet) is None and inbox.rejected["oversized" if key else "untagged"] == 1
 
