@@ -1,7 +1,7 @@
 """The wire's long fuzz: random byte strings, mutations of valid packets and forgeries against a
 receiver with the default configuration (tests/test_wire_fuzz.py is the short version).
 
-Passes when: no exception other than CodecError, no decode slower than --hang-s, every forgery
+Passes when: no exception other than CodecError, no decode taking more than --hang-s of CPU, every forgery
 refused (and counted) while the genuine traffic around it gets through, and no single decode's
 peak traced memory (tracemalloc, which numpy reports to) at or over 64 MiB.
 
@@ -32,13 +32,14 @@ class Stats:
     def __init__(self):
         self.outcomes: Counter = Counter()
         self.unexpected: list[str] = []
-        self.slowest_s = 0.0
+        self.slowest_s = 0.0        # CPU time of the slowest decode (wall time counts the machine's other work)
+        self.slowest_wall_s = 0.0
         self.peak_bytes = 0
 
     def decode(self, data: bytes, key, hang_s: float) -> None:
         tracemalloc.reset_peak()
         base = tracemalloc.get_traced_memory()[0]
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.thread_time()
         try:
             decode(data, key)
             self.outcomes["valid"] += 1
@@ -46,11 +47,12 @@ class Stats:
             self.outcomes[e.reason] += 1
         except Exception as e:  # what the fuzz looks for
             self.unexpected.append(f"{type(e).__name__}: {e} on {data[:32].hex()}...")
-        dt = time.perf_counter() - t0
+        dt, wall = time.thread_time() - c0, time.perf_counter() - t0
         self.slowest_s = max(self.slowest_s, dt)
+        self.slowest_wall_s = max(self.slowest_wall_s, wall)
         self.peak_bytes = max(self.peak_bytes, tracemalloc.get_traced_memory()[1] - base)
         if dt > hang_s:
-            self.unexpected.append(f"decode took {dt:.2f} s on {data[:32].hex()}...")
+            self.unexpected.append(f"decode took {dt:.2f} s of CPU on {data[:32].hex()}...")
 
 
 def _crc_fixed(b: bytearray) -> bytes:
@@ -148,7 +150,7 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--n", type=int, default=100_000, help="cases of each family")
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--hang-s", type=float, default=1.0, help="a decode slower than this is a hang")
+    ap.add_argument("--hang-s", type=float, default=1.0, help="a decode taking more CPU seconds than this is a hang")
     args = ap.parse_args(argv)
     if args.n < 1 or not args.hang_s > 0:
         print("--n must be at least 1 and --hang-s positive", file=sys.stderr)
@@ -160,7 +162,7 @@ def main(argv=None) -> int:
         stats, t0 = Stats(), time.perf_counter()
         run(rng, args.n, stats, args.hang_s)
         print(f"{name}: {args.n} in {time.perf_counter() - t0:.0f} s; unexpected {len(stats.unexpected)}; "
-              f"slowest decode {1000 * stats.slowest_s:.1f} ms; peak decode memory {stats.peak_bytes / 2**20:.2f} MiB")
+              f"slowest decode {1000 * stats.slowest_s:.1f} ms CPU ({1000 * stats.slowest_wall_s:.0f} ms wall); peak decode memory {stats.peak_bytes / 2**20:.2f} MiB")
         print("  outcomes: " + ", ".join(f"{k} {v}" for k, v in stats.outcomes.most_common()))
         for line in stats.unexpected[:10]:
             print("  " + line)
