@@ -4,7 +4,6 @@ from typing import Literal
 from pydantic import Field, field_validator, model_validator
 
 from testbed.comms.keys import KEY_ENV, MIN_KEY_BYTES, key_source_check
-
 from testbed.settings_base import Section
 
 MAX_MESSAGE_BYTES = 4 << 20   # default bound on a packet, a reassembled message, an inflated section
@@ -58,9 +57,9 @@ class CommsConfig(Section):
     replay_window: int = Field(64, ge=1, le=1024, description="per sender, sequence numbers this far "
                                                               "below the highest accepted are rejected; 64 as in IPsec and DTLS")
     reassembly_timeout_steps: int = Field(50, ge=1, description="incomplete fragmented messages expire "
-                                                                "after this many steps")
+                                                                "after this many steps (50 s at the default 1 s step)")
     reassembly_messages: int = Field(32, ge=1, description="incomplete fragmented messages a receiver "
-                                                           "holds at once; the oldest goes first")
+                                                           "holds at once, the oldest dropped first; 32: a few per teammate")
     max_message_bytes: int = Field(
         MAX_MESSAGE_BYTES, ge=4096, le=64 << 20,
         description="largest packet, reassembled message or decompressed section a receiver "
