@@ -95,10 +95,23 @@ def check_out_dir(path: str | Path, option: str = "--out") -> None:
         raise ConfigError(f"{option} {path}: cannot write in {base} (permission denied)")
 
 
+def check_team_key(cfg: Config) -> None:
+    """The key file or $TESTBED_TEAM_KEY a run would authenticate its packets with holds a usable key."""
+    if not cfg.comms.authenticate:
+        return
+    from testbed.comms.keys import key_source_check
+
+    try:
+        key_source_check(cfg.comms.key_file)
+    except ValueError as e:
+        raise ConfigError(str(e)) from None
+
+
 def check_run(cfg: Config, out: str | Path) -> None:
     """Everything a run checks before it writes config.yaml into out."""
     check_world(cfg)
     check_out_dir(out)
+    check_team_key(cfg)
     if cfg.perception.edge_precision == "bfloat16":
         from testbed.perception.pidinet import require_bfloat16
 

@@ -278,3 +278,13 @@ def test_preflight_draws_the_episodes_world():
     from testbed.preflight import world_rng
 
     assert world_rng(7).random() == Seeds.split(7, 3).world.random()
+
+
+def test_a_short_team_key_in_the_environment_is_refused_before_writing(inputs, no_episode, capsys, monkeypatch):
+    monkeypatch.setenv("TESTBED_TEAM_KEY", "short")
+    before = _tree(inputs.tmp)
+    with pytest.raises(SystemExit) as exit_:
+        main(["run", "small", "--mode", "semantic", "--out", inputs.out])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert exit_.value.code == 2 and len(err) == 1 and "TESTBED_TEAM_KEY" in err[0]
+    assert _tree(inputs.tmp) == before
