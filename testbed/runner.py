@@ -68,7 +68,11 @@ def run_to_dir(cfg: Config, out: Path, progress=None, plot: bool = True, record:
         from testbed.report.plots import trajectory_plot
         from testbed.report.scene_plot import draw_snapshots
 
-        trajectory_plot(result, out / "trajectories.png")
+        trajectory_plot(result, out / "trajectories.png", held=f"noise.scale={cfg.noise.scale}, "
+                        f"channel.loss={cfg.channel.loss}, channel.bmax_bits={cfg.channel.bmax_bits}")
         draw_snapshots(result.extras["snapshots"], result.layout, out)
+    from testbed.provenance import provenance
+
+    result.metrics["provenance"] = provenance()   # version, commit, date, packages, CPU
     write_atomic(out / "metrics.json", json.dumps(result.metrics, indent=2, sort_keys=False) + "\n")
     return result.metrics

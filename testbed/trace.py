@@ -20,6 +20,8 @@ from typing import Callable, Mapping
 import pyarrow as pa
 import pyarrow.parquet as pq
 
+from testbed import tables
+
 FLUSH_ROWS = 2048
 
 
@@ -80,14 +82,20 @@ class ParquetStream:
 
 
 class Trace:
+    """Rows added as keyword arguments; the file's columns are described by `schema` (a
+    testbed.tables column map, the per-robot step trace's by default) under the table `name`."""
+
     def __init__(self, path: Path | None = None, flush_rows: int = FLUSH_ROWS,
-                 per_step: Mapping[str, Callable[[Mapping], float]] | None = None):
+                 per_step: Mapping[str, Callable[[Mapping], float]] | None = None,
+                 schema: Mapping[str, tables.Col] = tables.TRACE, name: str = "trace"):
         self.columns: dict[str, list] = defaultdict(list)   # rows not yet written
         self.rows = 0                                      # all rows added
         self.stream = ParquetStream(path) if path is not None else None
         self.flush_rows = flush_rows
         self.per_step = dict(per_step or {})
         self._folded = {k: 0 for k in self.per_step}
+        self.schema, self.name = dict(schema), name
+        self._raw_schema: pa.Schema | None = None   # the types of the rows, fixed by the first written
 
     @property
     def buffered(self) -> int:
@@ -112,8 +120,13 @@ class Trace:
         return {k: self._folded[k] + fn(self.columns) for k, fn in self.per_step.items()}
 
     def table(self) -> pa.Table:
-        schema = self.stream.schema if self.stream is not None else None
-        return pa.table(dict(self.columns), schema=schema)
+        """The rows held, as the file stores them (testbed.tables.shape)."""
+        raw = pa.table(dict(self.columns), schema=self._raw_schema)
+        if self.stream is not None and self._raw_schema is None:
+            self._raw_schema = raw.schema
+        shaped = tables.shape(raw, self.schema, self.name)
+        written = self.stream.schema if self.stream is not None else None
+        return shaped.cast(written) if written is not None else shaped
 
     def write(self, path: Path) -> None:
         """Write the trace to path; a streamed trace (to that path) is finished instead."""

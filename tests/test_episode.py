@@ -8,7 +8,7 @@ from testbed.runner import run_to_dir
 
 
 def strip_wall(m):
-    return {k: v for k, v in m.items() if k != "wall_s"}
+    return {k: v for k, v in m.items() if k not in ("wall_s", "provenance")}
 
 
 def test_small_oracle_completes_and_writes_outputs(tmp_path):

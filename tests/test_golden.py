@@ -13,4 +13,6 @@ def test_small_metrics_match_golden(tmp_path):
     cfg = config.load("small", overrides=["perception.mode=ideal"], mode="oracle", seed=0)
     m = run_to_dir(cfg, tmp_path / "run", plot=False)
     m.pop("wall_s")
+    assert {"testbed_version", "git_commit", "git_dirty", "date_utc", "python", "packages", "cpu"} <= set(m["provenance"])
+    m.pop("provenance")   # where and when it ran, not what it computed
     assert json.loads(json.dumps(m, sort_keys=True)) == json.loads(GOLDEN.read_text())

@@ -205,7 +205,7 @@ def test_a_realistic_semantic_episode_fixes_positions_from_teammates(tmp_path):
     fixes = m["position_fixes_by_robot"]
     assert len(fixes) == 2 and sum(fixes) > 0
     events = pq.read_table(tmp_path / "on" / "trace.parquet").column("events").to_pylist()
-    assert sum(e.count("fix:") for e in events) == sum(fixes)
+    assert sum(e["kind"] == "fix" for step in events for e in step) == sum(fixes)
     # scored against the truth: the fixes of loose settings are not exact, but not wild either
     assert 0 < m["position_fix_error_median_m"] <= m["position_fix_error_max_m"] < 2.0
     off = config.load("small", overrides=loose + ["scene.relocalize=false", "run.max_steps=3"],

@@ -38,7 +38,8 @@ def local(tmp_path_factory):
 
 def metric_table(rows):
     """The table without what legitimately differs between identical runs (wall time)."""
-    return sorted(({k: v for k, v in r.items() if not k.endswith("wall_s")} for r in rows),
+    return sorted(({k: v for k, v in r.items() if not k.endswith("wall_s") and k != "provenance.date_utc"}
+                   for r in rows),
                   key=lambda r: r["id"])
 
 
@@ -47,13 +48,16 @@ def test_local_sweep_writes_folders_table_and_meta(local):
     assert (summary["runs"], summary["ok"], summary["failed"]) == (8, 8, 0)
     rows = read_table(out / "results.parquet")
     assert len(rows) == 8 and {r["status"] for r in rows} == {"ok"}
-    for col in ("id", "run.mode", "run.robots", "run.seed", "perception.mode", "steps", "comm_bits",
-                "distance_m", "discovery_step"):
+    for col in ("id", "mode", "robots", "seed", "perception.mode", "steps", "comm_bits",
+                "distance_m", "discovery_step", "provenance.git_commit", "provenance.date_utc"):
         assert col in rows[0], col
+    # one column per quantity: run.mode is mode, perception.mode is perception
+    assert not [c for c in rows[0] if c in ("run.mode", "run.robots", "run.seed", "perception")]
     assert json.loads(rows[0]["discovery_step"])  # lists kept as JSON
     for r in rows:
         assert (out / "runs" / r["id"] / "metrics.json").is_file()
-        assert r["run.mode"] == r["mode"] and r["run.robots"] == r["robots"] and r["run.seed"] == r["seed"]
+        params = json.loads((out / "runs" / r["id"] / "params.json").read_text())["params"]
+        assert (params["run.mode"], params["run.robots"], params["run.seed"]) == (r["mode"], r["robots"], r["seed"])
     meta = json.loads((out / "meta.json").read_text())
     assert meta["executor"] == "local" and meta["version"] and "git_commit" in meta and meta["date"]
     resolved = yaml.safe_load((out / "sweep.yaml").read_text())

@@ -154,7 +154,7 @@ def test_entity_log_matches_by_label_and_gate_once_per_entity(tmp_path):
     assert el.columns["truth"][8:] == [-1, 1, -1, 0, 0]   # both entities stand for target 0
     el.write(tmp_path / "entities.parquet")
     t = pq.read_table(tmp_path / "entities.parquet").to_pydict()
-    assert t["step"] == [1] * 4 + [2] * 4 + [3] * 5 and set(t["robot"]) == {0} and t["status"][4] == int(Status.CARRIED)
+    assert t["step"] == [1] * 4 + [2] * 4 + [3] * 5 and set(t["robot"]) == {0} and t["status"][4] == Status.CARRIED.name.lower()
     assert set(t) == set(COLUMNS) and not list(tmp_path.glob("*.part"))
 
 

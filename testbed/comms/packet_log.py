@@ -24,6 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
+from testbed import tables
 from testbed.trace import Trace
 
 
@@ -40,7 +41,7 @@ class Posted:
 
 class PacketLog:
     def __init__(self, path: Path | None = None):
-        self.rows = Trace(path)
+        self.rows = Trace(path, schema=tables.PACKETS, name="packets")
         self.latency: Counter = Counter()     # (kind, due - queued) -> delivered copies
         self.dropped: Counter = Counter()     # why -> messages
         self.lost: Counter = Counter()        # outcome -> packet copies

@@ -9,6 +9,24 @@ from typing import Any, Iterable
 
 FAILED = "failed.json"
 PARAMS = "params.json"
+# sweep parameters that metrics.json also reports under a short name: one column, the short one
+SHORT_NAMES = {"run.mode": "mode", "run.robots": "robots", "run.seed": "seed"}
+# metrics that repeat a sweep parameter: dropped where the parameter's column is there
+REPEATS = {"perception": "perception.mode"}
+
+
+def tidy(row: dict) -> dict:
+    """The row without a column that repeats another (run.mode and mode, ...)."""
+    row = dict(row)
+    for long, short in SHORT_NAMES.items():
+        if long in row:
+            value = row.pop(long)
+            if row.get(short) is None:
+                row[short] = value
+    for short, long in REPEATS.items():
+        if long in row and short in row and row[short] in (None, row[long]):
+            del row[short]
+    return row
 
 
 def flatten(d: dict, prefix: str = "") -> dict[str, Any]:
@@ -64,7 +82,7 @@ def read_run(run_dir: Path) -> dict[str, Any]:
         row.update(flatten(read_json(run_dir / "metrics.json") or {}))
     elif status == "failed":
         row["error"] = (read_json(run_dir / FAILED) or {}).get("error", "unknown error")
-    return row
+    return tidy(row)
 
 
 def _column(values: list) -> "pa.Array":
@@ -77,15 +95,19 @@ def _column(values: list) -> "pa.Array":
 
 
 def write_table(rows: Iterable[dict], path: Path) -> None:
-    """Columns are the union of all rows' keys in first-seen order; missing cells are null."""
+    """Columns are the union of all rows' keys in first-seen order (a column that repeats
+    another left out); missing cells are null; every column described (testbed.tables)."""
     import pyarrow as pa
     import pyarrow.parquet as pq
 
-    rows = list(rows)
+    from testbed import tables
+
+    rows = [tidy(r) for r in rows]
     names: dict[str, None] = {}
     for r in rows:
         names.update(dict.fromkeys(r))
     table = pa.table({n: _column([r.get(n) for r in rows]) for n in names})
+    table = tables.shape(table, None, "results", describe=tables.result_column)
     tmp = path.with_name(path.name + ".part")
     pq.write_table(table, tmp)
     os.replace(tmp, path)

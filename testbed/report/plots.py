@@ -31,9 +31,12 @@ def draw_layout(ax, layout) -> None:
     ax.set_xlim(-0.5, w + 0.5)
     ax.set_ylim(-0.5, h + 0.5)
     ax.set_aspect("equal")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
 
 
-def trajectory_plot(result, path: Path) -> None:
+def trajectory_plot(result, path: Path, held: str = "") -> None:
+    """held: the parameters the run was made at that studies vary (noise, loss), for the title."""
     m = result.metrics
     fig, ax = plt.subplots(figsize=(10, 10 * result.layout.size[1] / result.layout.size[0] + 1))
     draw_layout(ax, result.layout)
@@ -42,7 +45,8 @@ def trajectory_plot(result, path: Path) -> None:
         if m.get("perception") != "ideal":
             ax.plot(ep[:, 0], ep[:, 1], "--", lw=0.8, color=line.get_color())
     ax.set_title(f"{m['world']} · {m['mode']} · {m['robots']} robots · seed {m['seed']} · "
-                 f"{m['targets_delivered']}/{m['targets_total']} delivered in {m['steps']} steps")
+                 f"{m['targets_delivered']}/{m['targets_total']} delivered in {m['steps']} steps"
+                 + (f"\n{held}" if held else ""))
     ax.legend(loc="upper right", fontsize=7, ncol=2)
     tmp = Path(str(path) + ".part.png")
     fig.savefig(tmp, dpi=110, bbox_inches="tight")

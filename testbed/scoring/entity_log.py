@@ -34,6 +34,7 @@ from pathlib import Path
 import numpy as np
 import pyarrow as pa
 
+from testbed import tables
 from testbed.trace import ParquetStream, finish_table
 
 COLUMNS = ("step", "robot", "entity", "label", "x", "y", "status", "claimer", "gone", "truth", "error")
@@ -121,14 +122,14 @@ class EntityLog:
 
     def table(self) -> pa.Table:
         c = self.columns
-        return pa.table({
+        return tables.shape(pa.table({
             "step": pa.array(c["step"], pa.int32()), "robot": pa.array(c["robot"], pa.int16()),
             "entity": pa.array(c["entity"], pa.int64()), "label": pa.array(c["label"], pa.string()),
             "x": pa.array(c["x"], pa.float32()), "y": pa.array(c["y"], pa.float32()),
             "status": pa.array(c["status"], pa.int8()), "claimer": pa.array(c["claimer"], pa.int16()),
             "gone": pa.array(c["gone"], pa.bool_()), "truth": pa.array(c["truth"], pa.int16()),
             "error": pa.array(c["error"], pa.float32(), from_pandas=True),   # NaN: null
-        })
+        }), tables.ENTITIES, "entities")   # status as names, units and meanings
 
     def write(self, path: Path) -> None:
         """Write the log to path; a streamed log (to that path) is finished instead."""
