@@ -10,7 +10,8 @@ from pathlib import Path
 
 import click
 
-from testbed.config import MODES, ConfigError
+from testbed import plugins
+from testbed.config import ConfigError
 
 
 class UserError(Exception):
@@ -20,6 +21,19 @@ class UserError(Exception):
 def fail(msg: str, code: int = 2):
     click.echo(f"testbed: error: {msg}", err=True)
     sys.exit(code)
+
+
+class ModeName(click.ParamType):
+    """A run mode: a built-in name, an installed plugin's name or package.module:Class."""
+    name = "MODE"
+
+    def convert(self, value, param, ctx):
+        why = plugins.MODES.problem(value)
+        return self.fail(why, param, ctx) if why else value
+
+
+MODE = ModeName()
+MODE_HELP = f"run mode: {', '.join(plugins.MODES.names())} or package.module:Class"
 
 
 def load_config(world: str, config_files, overrides, **run):
@@ -86,7 +100,7 @@ def worlds():
 
 def common_run_options(f):
     opts = [
-        click.option("--mode", type=click.Choice(MODES), default=None, help="communication mode"),
+        click.option("--mode", type=MODE, default=None, help=MODE_HELP),
         click.option("--robots", type=int, default=None, help="team size (1-12)"),
         click.option("--seed", type=int, default=None),
         click.option("--steps", "max_steps", type=int, default=None, help="maximum steps"),
@@ -213,7 +227,7 @@ class BenchGroup(click.Group):
 @cli.group(cls=BenchGroup, invoke_without_command=True, subcommand_metavar="[perception|memory ...]")
 @click.argument("world", default="warehouse")
 @click.option("--robots", type=int, default=6)
-@click.option("--mode", type=click.Choice(MODES), default="semantic")
+@click.option("--mode", type=MODE, default="semantic", help=MODE_HELP)
 @click.option("--perception", type=click.Choice(["realistic", "ideal"]), default="realistic")
 @click.option("--steps", type=int, default=60)
 @click.option("--seed", type=int, default=0)
@@ -264,7 +278,7 @@ def bench_perception(world, robots, poses, repeats, edge_size, seed, threads, ov
 @bench.command("memory")
 @click.argument("world", default="warehouse")
 @click.option("--robots", type=click.IntRange(1, 12), default=6, show_default=True)
-@click.option("--mode", type=click.Choice(MODES), default="semantic", show_default=True)
+@click.option("--mode", type=MODE, default="semantic", show_default=True, help=MODE_HELP)
 @click.option("--steps", type=click.IntRange(2), default=1000, show_default=True,
               help="steps to run (the episode goes on after the last delivery)")
 @click.option("--every", type=click.IntRange(1), default=50, show_default=True, help="sample every this many steps")

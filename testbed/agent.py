@@ -61,6 +61,7 @@ class Knowledge:
     teammates: dict[int, Teammate] = field(default_factory=dict)
     scene: object = None    # SharedScene (semantic mode): fused anchors and edges, frame alignment
     searched: object = None  # SearchedLayer: where teammates' cameras looked (not in oracle mode)
+    shared: bool = False     # one Knowledge for the whole team: one frame, nothing to re-gate
 
 
 def turn_limit(cfg: Config) -> float:
@@ -215,8 +216,8 @@ class Agent:
         self.last_t = t
         objs = self.know.objects
         due = t - self.last_plan_t >= self.co.replan_s   # only _plan moves last_plan_t
-        if due and self.cfg.run.mode != "oracle":
-            self._regate_objects()   # oracle: one table, no frames between robots
+        if due and not self.know.shared:
+            self._regate_objects()   # a shared table has no frames between robots
         self._lapse_claims(t)
         self._orphan_claims(t)
         if self.state == "fetch":

@@ -8,8 +8,9 @@ from pathlib import Path
 from typing import Any, Literal
 
 import yaml
-from pydantic import Field, ValidationError, model_validator
+from pydantic import Field, ValidationError, field_validator, model_validator
 
+from testbed import plugins
 from testbed.comms.settings import ChannelConfig, CommsConfig
 from testbed.coordination.settings import CoordinationConfig, FaultsConfig
 from testbed.estimation.settings import EstimationConfig
@@ -18,7 +19,7 @@ from testbed.scene.settings import SceneConfig
 from testbed.sensors.settings import NoiseConfig, SensorsConfig
 from testbed.settings_base import Section
 
-MODES = ("semantic", "raw", "oracle", "none")
+MODES = tuple(plugins.MODES.builtins)   # the built-in run modes; run.mode takes any registered one
 
 
 class ConfigError(ValueError):
@@ -153,7 +154,8 @@ class RobotSpec(Section):
 
 
 class RunConfig(Section):
-    mode: Literal["semantic", "raw", "oracle", "none"] = "semantic"
+    mode: str = Field("semantic", description="run mode: semantic, raw, oracle, none, an installed "
+                      "testbed.modes plugin or package.module:Class; semantic is the paper's method")
     robots: int = Field(4, ge=1, le=12)
     seed: int = Field(0, ge=0)
     max_steps: int = Field(1500, ge=1)
@@ -164,6 +166,11 @@ class RunConfig(Section):
     snapshot_every: int = Field(100, ge=0, description="scene_<step>.png every this many steps and at the end "
                                 "(semantic mode; 0: none)")
     snapshot_robot: int = Field(0, ge=0, description="whose shared scene the snapshots show")
+
+    @field_validator("mode")
+    @classmethod
+    def _known_mode(cls, v: str) -> str:
+        return plugins.MODES.validate(v)
 
 
 class Config(Section):

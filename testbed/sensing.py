@@ -1,8 +1,8 @@
-"""What one robot senses and believes, per perception mode.
+"""What one robot senses and estimates, per perception mode.
 
 RealisticSensing: encoders -> noisy wheel odometry -> EKF predict; camera frames -> depth
 and RGB noise -> KISS-ICP on the depth cloud -> EKF update; targets found by colour in the
-noisy RGB-D. The robot believes the EKF pose. IdealSensing (the ablation): the true pose,
+noisy RGB-D. The estimate returned is the EKF pose. IdealSensing (the ablation): the true pose,
 clean images, targets from the segmentation mask."""
 from __future__ import annotations
 
@@ -23,7 +23,9 @@ ICP_STRIDE = 2   # every second pixel: ~2,500 points a 128x96 frame, plenty for 
 
 @dataclass
 class Seen:
-    """One processed camera frame, as the robot has it."""
+    """One processed camera frame, as the robot has it: what it saw and where it believes it is."""
+    pose: tuple[float, float, float]   # the pose estimate after this frame
+    cov: np.ndarray            # its 3x3 covariance
     rgb: np.ndarray
     depth: np.ndarray          # metres, NaN invalid, own body removed
     detections: list[Detection]
@@ -47,7 +49,7 @@ class IdealSensing:
             dets = ideal_detections(seg, ep.world.target_ids, ep.world.target_labels, ep.world.target_positions(),
                                     ep.carry.on_floor(), eye, ep.cfg.perception.detect_range_m)
         moving = [rb.body for rb, other in zip(ep.robots, ep.agents) if other.alive]
-        return Seen(frame.rgb, depth, dets, np.isin(seg, ep.target_ids), np.isin(seg, moving))
+        return Seen(self.robot.true_pose(), np.zeros((3, 3)), frame.rgb, depth, dets, np.isin(seg, ep.target_ids), np.isin(seg, moving))
 
     def ate(self) -> dict:
         return {}
@@ -103,19 +105,18 @@ class RealisticSensing:
             movable = team | (label >= 0)
             static = np.where(movable, np.nan, depth)
             self.loc.camera_frame(depth_to_points_robot(static, self.K, self.T_robot_cam, stride=ICP_STRIDE))
-        pose = tuple(self.loc.pose_ekf)
-        agent.pose, agent.cov = pose, self.loc.cov
+        pose, cov = tuple(self.loc.pose_ekf), self.loc.cov
         with prof.stage("detection"):
             dets, targets = self.detector.detect(rgb, depth, self.K, pose, self.robot.cam_x, self.robot.cam_z,
                                                  target_size=self.cfg.world.targets.size, label=label)
         dets = [d for d in dets if not_a_target_place(agent, d.xyz) is None]
-        return Seen(rgb, depth, dets, targets, team | self._teammate_pixels(depth, pose, agent))
+        return Seen(pose, cov, rgb, depth, dets, targets, team | self._teammate_pixels(depth, pose, agent))
 
-    def position_fix(self, fix, agent) -> None:
-        """Fuse a position fix (scene/relocalize.py) into the filter; the agent believes the
-        result."""
+    def position_fix(self, fix):
+        """Fuse a position fix (scene/relocalize.py) into the filter; returns the new pose
+        estimate and its covariance."""
         self.loc.position_fix(fix.z, fix.R)
-        agent.pose, agent.cov = tuple(self.loc.pose_ekf), self.loc.cov
+        return tuple(self.loc.pose_ekf), self.loc.cov
 
     def _teammate_pixels(self, depth, pose, agent) -> np.ndarray:
         """Pixels whose point lies near a teammate's last known position."""

@@ -7,7 +7,7 @@ from collections import Counter
 
 import numpy as np
 
-from testbed.comms.channel import Channel
+from testbed import plugins
 from testbed.comms.codec import Inbox, encode_sized, packet_kind
 from testbed.comms.packet_log import PacketLog, Posted
 from testbed.comms.scheduler import Scheduler
@@ -26,7 +26,8 @@ class Radio:
         self.scheduler = Scheduler.from_config(cfg.channel, n_robots, "fifo" if fifo else "priority")
         f = cfg.faults
         blackouts = [(f.blackout_start, f.blackout_end)] if f.blackout_start >= 0 else []
-        self.channel = Channel(cfg.channel, n_robots, rng, cfg.rates.step_s, blackouts=blackouts)
+        channel_model = plugins.CHANNELS.get(cfg.channel.model)   # comms.channel.Channel by default
+        self.channel = channel_model(cfg.channel, n_robots, rng, cfg.rates.step_s, blackouts=blackouts)
         self.inboxes = [Inbox.from_config(cc) for _ in range(n_robots)]
         self.seq = [0] * n_robots
         self.bits_sent = 0               # bits that crossed the channel

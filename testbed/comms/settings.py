@@ -1,12 +1,15 @@
 """Configuration of the radio channel and of what the robots send."""
 from typing import Literal
 
-from pydantic import Field
+from pydantic import Field, field_validator
 
+from testbed import plugins
 from testbed.settings_base import Section
 
 
 class ChannelConfig(Section):
+    model: str = Field("lossy", description="channel model: lossy (loss_model, latency, bit errors, "
+                       "blackouts), an installed testbed.channels plugin or package.module:Class")
     # holds 4 robots' raw streams (4 x 136.6 kbit) but not 6 (820 kbit), as in the paper
     bmax_bits: int = Field(700_000, ge=1, description="aggregate bits per step, all robots")
     loss: float = Field(0.0, ge=0, le=1, description="Bernoulli packet loss probability")
@@ -28,6 +31,11 @@ class ChannelConfig(Section):
     mtu_bytes: int = Field(0, ge=0, description="largest packet; bigger ones are fragmented; 0 = bmax_bits / 8")
     # a radio's transmit buffer: 1 Mbit holds about seven raw frames
     queue_bits: int = Field(1_000_000, ge=0, description="per-robot send queue bound; 0 = unbounded")
+
+    @field_validator("model")
+    @classmethod
+    def _known_model(cls, v: str) -> str:
+        return plugins.CHANNELS.validate(v)
 
 
 class CommsConfig(Section):

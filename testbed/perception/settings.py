@@ -1,8 +1,9 @@
 """Configuration of edges, anchors and object detection."""
 from typing import Literal
 
-from pydantic import Field
+from pydantic import Field, field_validator
 
+from testbed import plugins
 from testbed.settings_base import Section
 
 
@@ -12,6 +13,8 @@ class PerceptionConfig(Section):
     edge_precision: Literal["float32", "bfloat16", "auto"] = Field(
         "float32", description="PiDiNet arithmetic: bfloat16 is about 1.4x faster on CPUs with "
         "AVX512-BF16 and scores 0.004 lower ODS; auto picks it where native. Results depend on it")
+    edge_front_end: str = Field("", description="edge front end: pidinet, canny, ideal or package.module:Class; "
+                                "empty: ideal with ideal perception, else canny or pidinet by edge_model")
     edge_threshold: float = Field(0.5, gt=0, lt=1)
     edge_grid: int = Field(256, ge=8, description="edge mask is edge_grid x edge_grid bits")
     edge_cell_m: float = Field(0.05, gt=0, description="bird's-eye cell size of the edge mask")
@@ -25,3 +28,8 @@ class PerceptionConfig(Section):
     edge_z_max: float = Field(2.0, description="edge points at or above this height are ceiling (dropped)")
     detect_range_m: float = Field(6.0, gt=0)
     detect_min_pixels: int = Field(4, ge=1, description="smallest colour blob taken as a target")
+
+    @field_validator("edge_front_end")
+    @classmethod
+    def _known_front_end(cls, v: str) -> str:
+        return plugins.EDGES.validate(v) if v else v
