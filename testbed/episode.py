@@ -99,14 +99,11 @@ class Episode:
 
     def _make_detector(self):
         """The colour detector realistic robots (and the modes that ask for it) use; never the mask."""
+        from testbed.perception.detectors import colour_detector
+
         if self.cfg.perception.mode == "ideal" and not self.mode.colour_detector:
             return None
-        from testbed.perception.colour_detect import ColourDetector
-        from testbed.sim.world import label_colour
-
-        labels = sorted(set(self.world.target_labels))
-        return ColourDetector(labels, {lb: label_colour(lb) for lb in labels},
-                              max_range=self.cfg.perception.detect_range_m)
+        return colour_detector(self.world, self.cfg)
 
     def _make_edge_front_end(self):
         """Built with the episode (PiDiNet's weights load once), for the modes that use edges."""
@@ -118,11 +115,13 @@ class Episode:
         return plugins.EDGES.get(name)(self.cfg, self.camera.K)
 
     def _make_sensing(self) -> list:
+        from testbed.perception.detectors import default_detector
         from testbed.sensing import IdealSensing, RealisticSensing
 
+        targets = plugins.DETECTORS.get(self.cfg.perception.detector or default_detector(self.cfg))(self)
         if self.cfg.perception.mode == "ideal":
-            return [IdealSensing(rb, self) for rb in self.robots]
-        return [RealisticSensing(rb, self, i, rng, self.detector)
+            return [IdealSensing(rb, self, targets) for rb in self.robots]
+        return [RealisticSensing(rb, self, i, rng, targets)
                 for i, (rb, rng) in enumerate(zip(self.robots, self.seeds.robots))]
 
     # ------------------------------------------------------------------ loop

@@ -80,3 +80,7 @@ EDGES = Registry("edge front end", "testbed.edges", {
     "canny": "testbed.perception.edge_frontends:CannyEdges",
     "ideal": "testbed.perception.edge_frontends:IdealEdges",
 })
+DETECTORS = Registry("detector", "testbed.detectors", {
+    "colour": "testbed.perception.detectors:ColourTargets",
+    "ideal": "testbed.perception.detectors:IdealTargets",
+})

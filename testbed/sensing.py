@@ -11,7 +11,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from testbed.estimation.ate import RunningAte
-from testbed.perception.detection import Detection, ideal_detections
+from testbed.perception.detection import Detection
 from testbed.perception.team_mask import team_mask
 from testbed.sensors.camera_model import T_robot_camera, depth_to_points_robot
 
@@ -34,8 +34,9 @@ class Seen:
 
 
 class IdealSensing:
-    def __init__(self, robot, episode):
-        self.robot, self.ep = robot, episode
+    def __init__(self, robot, episode, targets):
+        """targets: the detector (perception/detectors.py)."""
+        self.robot, self.ep, self.targets = robot, episode, targets
 
     def control_tick(self, dt: float):
         pose = self.robot.true_pose()
@@ -45,18 +46,20 @@ class IdealSensing:
         ep = self.ep
         seg = frame.seg
         depth = np.where(seg == self.robot.body, np.nan, frame.depth)
+        pose = self.robot.true_pose()
         with ep.prof.stage("detection"):
-            dets = ideal_detections(seg, ep.world.target_ids, ep.world.target_labels, ep.world.target_positions(),
-                                    ep.carry.on_floor(), eye, ep.cfg.perception.detect_range_m)
+            dets, targets = self.targets.detect(frame, eye, frame.rgb, depth, pose, self.robot,
+                                                self.targets.labels(frame, frame.rgb))
         moving = [rb.body for rb, other in zip(ep.robots, ep.agents) if other.alive]
-        return Seen(self.robot.true_pose(), np.zeros((3, 3)), frame.rgb, depth, dets, np.isin(seg, ep.target_ids), np.isin(seg, moving))
+        return Seen(pose, np.zeros((3, 3)), frame.rgb, depth, dets, targets, np.isin(seg, moving))
 
     def ate(self) -> dict:
         return {}
 
 
 class RealisticSensing:
-    def __init__(self, robot, episode, index: int, rng: np.random.Generator, detector):
+    def __init__(self, robot, episode, index: int, rng: np.random.Generator, targets):
+        """targets: the detector (perception/detectors.py)."""
         from testbed.estimation.icp import Localizer
         from testbed.sensors.depth_noise import DepthNoise
         from testbed.sensors.proprioception import Proprioception
@@ -76,7 +79,7 @@ class RealisticSensing:
                                       min_range_m=cam.min_range_m, max_range_m=cam.max_range_m)
         self.rgb_noise = RgbNoise(cfg.sensors.rgb_noise, cfg.noise.scale, r_rgb)
         self.T_robot_cam = T_robot_camera(robot.cam_x, robot.cam_z)
-        self.detector = detector
+        self.targets = targets
         self.track = RunningAte(TRACKS)   # every control tick
 
     def control_tick(self, dt: float):
@@ -98,7 +101,7 @@ class RealisticSensing:
             depth = self.depth_noise.apply(clean)
             rgb = self.rgb_noise.apply(frame.rgb)
         team = team_mask(rgb)
-        label = self.detector.classify(rgb)   # target colour per pixel, for ICP and detection
+        label = self.targets.labels(frame, rgb)   # target label per pixel, for ICP and detection
         with prof.stage("icp"):
             # teammates and boxes (carried ones ride on teammates) move: never register the
             # scan against them
@@ -107,8 +110,7 @@ class RealisticSensing:
             self.loc.camera_frame(depth_to_points_robot(static, self.K, self.T_robot_cam, stride=ICP_STRIDE))
         pose, cov = tuple(self.loc.pose_ekf), self.loc.cov
         with prof.stage("detection"):
-            dets, targets = self.detector.detect(rgb, depth, self.K, pose, self.robot.cam_x, self.robot.cam_z,
-                                                 target_size=self.cfg.world.targets.size, label=label)
+            dets, targets = self.targets.detect(frame, eye, rgb, depth, pose, self.robot, label)
         dets = [d for d in dets if not_a_target_place(agent, d.xyz) is None]
         return Seen(pose, cov, rgb, depth, dets, targets, team | self._teammate_pixels(depth, pose, agent))
 

@@ -6,7 +6,7 @@ import sys
 
 import pytest
 
-from testbed import config
+from testbed import config, plugins
 from testbed.episode import Episode
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -23,8 +23,7 @@ def short(*sets, **run):
 
 
 def test_objects_only_policy_sends_no_scene():
-    from examples.objects_only import ObjectsOnly
-
+    ObjectsOnly = plugins.MODES.get("examples.objects_only:ObjectsOnly")
     ep = Episode(short(mode="examples.objects_only:ObjectsOnly"))
     m = ep.run().metrics
     assert isinstance(ep.mode, ObjectsOnly) and ep.mode.frames_seen > 0
@@ -35,8 +34,7 @@ def test_objects_only_policy_sends_no_scene():
 
 
 def test_tdma_channel_carries_the_semantic_mode():
-    from examples.tdma import Tdma
-
+    Tdma = plugins.CHANNELS.get("examples.tdma:Tdma")
     ep = Episode(short("channel.model=examples.tdma:Tdma", mode="semantic"))
     m = ep.run().metrics
     ch = ep.radio.channel

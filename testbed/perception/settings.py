@@ -26,6 +26,8 @@ class PerceptionConfig(Section):
     anchor_stride: int = Field(1, ge=1, description="back-project every n-th pixel per axis for anchors")
     edge_z_min: float = Field(0.05, description="edge points at or below this height are floor (dropped)")
     edge_z_max: float = Field(2.0, description="edge points at or above this height are ceiling (dropped)")
+    detector: str = Field("", description="target detector: colour, ideal or package.module:Class; "
+                          "empty: ideal with ideal perception, else colour")
     detect_range_m: float = Field(6.0, gt=0)
     detect_min_pixels: int = Field(4, ge=1, description="smallest colour blob taken as a target")
 
@@ -33,3 +35,8 @@ class PerceptionConfig(Section):
     @classmethod
     def _known_front_end(cls, v: str) -> str:
         return plugins.EDGES.validate(v) if v else v
+
+    @field_validator("detector")
+    @classmethod
+    def _known_detector(cls, v: str) -> str:
+        return plugins.DETECTORS.validate(v) if v else v
