@@ -137,7 +137,8 @@ def run(world, mode, robots, seed, max_steps, perception, overrides, config_file
 
     cfg = resolve(world, mode, robots, seed, max_steps, perception, overrides, config_files, profile)
     stamp = _dt.datetime.now().strftime("%Y%m%d-%H%M%S")
-    out = Path(out or f"runs/{cfg.world.name}-{cfg.run.mode}-{stamp}")
+    mode_tag = cfg.run.mode.rsplit(":", 1)[-1]   # package.module:Class -> Class: no colon in the folder
+    out = Path(out or f"runs/{cfg.world.name}-{mode_tag}-{stamp}")
     update, close = progress_bar(cfg.run.max_steps, f"{cfg.world.name}/{cfg.run.mode}")
     try:
         metrics = run_to_dir(cfg, out, progress=update, plot=not no_plot)

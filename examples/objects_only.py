@@ -13,7 +13,11 @@ from testbed.modes.semantic import Semantic
 class ObjectsOnly(Semantic):
     edges = False   # no edge front end: PiDiNet is not even loaded
 
+    def start(self) -> None:
+        super().start()        # the radio, one SemanticTalker and one Fusion per robot
+        self.frames_seen = 0
+
     def after_frames(self, frames, t: float) -> None:
         """A frame's detections are already in the robot's object table (the episode mapped
         them); the talker sends what changed there every step. Anchors and edges: none."""
-        self.frames_seen = getattr(self, "frames_seen", 0) + len(frames)
+        self.frames_seen += len(frames)

@@ -1,13 +1,15 @@
-"""A custom channel model: fixed-rate TDMA. Every step is cut into one slot per robot, each slot
-carrying channel.bmax_bits / robots bits; a robot's packets beyond its own slot this step are
-lost ("lost:slot"), whatever the other robots left unused. The rest of the channel (loss model,
-latency, bit errors, blackouts) is the built-in one.
+"""A custom channel model: fixed-rate TDMA. Each robot owns one slot of every step, carrying
+channel.bmax_bits / robots bits; a robot's packets go out one after another in its own slots
+only, so what exceeds its slot this step arrives in a later step, whatever the other robots
+leave unused. Loss, bit errors and blackouts are the built-in channel's (a blackout is judged
+at the packet's first slot).
 
-    testbed run warehouse --mode semantic --set channel.model=examples.tdma:Tdma
+    testbed run warehouse --mode raw --robots 6 --set channel.model=examples.tdma:Tdma
 """
 from __future__ import annotations
 
 import heapq
+import math
 
 from testbed.comms.channel import Channel
 
@@ -15,26 +17,19 @@ from testbed.comms.channel import Channel
 class Tdma(Channel):
     def __init__(self, cfg, n_robots: int, rng, step_s: float, blackouts=()):
         super().__init__(cfg, n_robots, rng, step_s, blackouts=blackouts)
-        self.slot_bits = cfg.bmax_bits // n_robots
-        self.used: dict[int, int] = {}   # this step: bits each robot has put in its slot
-        self.used_step = None
-        self.slot_losses = 0
+        self.slot_bits = max(cfg.bmax_bits // n_robots, 1)
+        self.free_at = [0.0] * n_robots   # in steps: when each robot's slots are free again
+        self.deferred = 0                 # packets that waited for a later slot
 
     def send(self, step: int, sender: int, packet: bytes, positions=None):
-        if self.used_step != step:
-            self.used_step, self.used = step, {}
-        self.used[sender] = self.used.get(sender, 0) + 8 * len(packet)
         rec = super().send(step, sender, packet, positions)
-        if self.used[sender] > self.slot_bits:
-            self._withdraw(rec)
+        start = max(float(step), self.free_at[sender])
+        self.free_at[sender] = start + 8 * len(packet) / self.slot_bits
+        # step k's slots span [k, k + 1): a packet whose last bit goes out by k + 1 arrives in k
+        due = max(rec.due_step, math.ceil(self.free_at[sender] - 1e-9) - 1)
+        if due > rec.due_step:
+            self.deferred += 1
+            rec.due_step = due
+            self._pending = [(due, *e[1:]) if e[1] == rec.pid else e for e in self._pending]
+            heapq.heapify(self._pending)
         return rec
-
-    def _withdraw(self, rec) -> None:
-        """The packet did not fit the sender's slot: no receiver gets it."""
-        self._pending = [e for e in self._pending if e[1] != rec.pid]
-        heapq.heapify(self._pending)
-        for r, why in rec.outcome.items():
-            self.stats[why] -= 1
-            rec.outcome[r] = "lost:slot"
-            self.stats["lost:slot"] += 1
-        self.slot_losses += 1

@@ -33,14 +33,15 @@ def test_objects_only_policy_sends_no_scene():
     assert ep.edge_front_end is None
 
 
-def test_tdma_channel_carries_the_semantic_mode():
+def test_tdma_channel_defers_what_exceeds_a_slot():
     Tdma = plugins.CHANNELS.get("examples.tdma:Tdma")
-    ep = Episode(short("channel.model=examples.tdma:Tdma", mode="semantic"))
+    # two robots, 100 kbit slots: a raw frame (136 kbit) takes more than one robot's slot
+    ep = Episode(short("channel.model=examples.tdma:Tdma", "channel.bmax_bits=200000", mode="raw"))
     m = ep.run().metrics
     ch = ep.radio.channel
-    assert isinstance(ch, Tdma) and ch.slot_bits == ep.cfg.channel.bmax_bits // ep.cfg.run.robots
-    assert m["steps"] == 40 and m["comm_bits"] > 0 and ch.sent > 0
-    assert m["comm_lost"].get("lost:slot", 0) == ch.slot_losses * (len(ep.agents) - 1)
+    assert isinstance(ch, Tdma) and ch.slot_bits == 100_000
+    assert m["steps"] == 40 and m["comm_bits"] > 0 and ch.deferred > 0
+    assert m["comm_latency_steps"]["raw"] >= 1
 
 
 def test_cli_runs_a_mode_from_outside_the_package(tmp_path):
