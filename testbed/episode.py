@@ -86,6 +86,7 @@ class Episode:
 
     radio = property(lambda self: self.mode.radio)
     anchors = property(lambda self: getattr(self.mode, "anchors", None))   # semantic: the extractor
+    talkers = property(lambda self: getattr(self.mode, "talkers", []))     # radio modes: one a robot
 
     # ------------------------------------------------------------------ setup
 

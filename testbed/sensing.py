@@ -1,9 +1,10 @@
 """What one robot senses and estimates, per perception mode.
 
 RealisticSensing: encoders -> noisy wheel odometry -> EKF predict; camera frames -> depth
-and RGB noise -> KISS-ICP on the depth cloud -> EKF update; targets found by colour in the
-noisy RGB-D. The estimate returned is the EKF pose. IdealSensing (the ablation): the true pose,
-clean images, targets from the segmentation mask."""
+and RGB noise -> KISS-ICP on the depth cloud -> EKF update; targets found by the detector
+(perception/detectors.py: by colour in the noisy RGB-D unless configured otherwise). The
+estimate returned is the EKF pose. IdealSensing (the ablation): the true pose, clean images,
+targets from the segmentation mask unless configured otherwise."""
 from __future__ import annotations
 
 from dataclasses import dataclass
