@@ -1,6 +1,7 @@
 """Whole episodes on the small world (ideal perception): a few seconds each."""
 import json
 
+import numpy as np
 import pytest
 
 from testbed import config
@@ -77,3 +78,20 @@ def test_trace_holds_the_filters_pose_spread(tmp_path):
     ates = ("ate_ekf_m", "ate_odom_m", "ate_dead_reckoning_m", "ate_icp_m")
     assert all(np.isfinite(metrics["realistic"][k]) and metrics["realistic"][k] > 0 for k in ates)
     assert not any(k in metrics["ideal"] for k in ates)
+
+
+def test_frame_pipeline_returns_its_estimate_and_leaves_the_agent_alone():
+    from testbed.episode import Episode
+
+    cfg = config.load("small", overrides=["perception.mode=realistic"], mode="none", max_steps=1, seed=0)
+    ep = Episode(cfg)
+    try:
+        a = ep.agents[0]
+        before = (a.pose, a.cov.copy())
+        frame = ep.pipelines[0].observe(0.0, a)
+        assert a.pose == before[0] and np.array_equal(a.cov, before[1])   # the agent is not written
+        true = ep.robots[0].true_pose()
+        assert len(frame.seen.pose) == 3 and np.hypot(frame.seen.pose[0] - true[0], frame.seen.pose[1] - true[1]) < 0.2
+        assert frame.seen.cov.shape == (3, 3) and frame.seen.depth.shape == frame.image.depth.shape
+    finally:
+        ep.world.close()
