@@ -29,10 +29,11 @@ SOURCES = {"testbed": "testbed", "cli": "testbed.cli"}
 LAYERS: list[tuple[str, tuple[str, ...]]] = [
     ("core", ("testbed", "testbed.types", "testbed.errors", "testbed.geometry", "testbed.settings_base",
               "testbed.*.settings", "testbed.config", "testbed.worlds_index", "testbed.assets",
-              "testbed.history", "testbed.trace", "testbed.profiling")),
+              "testbed.history", "testbed.trace", "testbed.profiling", "testbed.plugins", "testbed.provenance",
+              "testbed.tables", "testbed.comms.keys")),
     ("sensors", ("testbed.sensors", "testbed.sensors.*")),
     ("sim", ("testbed.sim", "testbed.sim.*")),
-    ("robot", ("testbed.robot", "testbed.robot.*")),
+    ("robot", ("testbed.robot", "testbed.robot.*", "testbed.sim.carry")),
     ("estimation", ("testbed.estimation", "testbed.estimation.*")),
     ("perception", ("testbed.perception", "testbed.perception.*")),
     ("comms", ("testbed.comms", "testbed.comms.*")),

@@ -1,9 +1,10 @@
-"""What one robot senses and believes, per perception mode.
+"""What one robot senses and estimates, per perception mode.
 
 RealisticSensing: encoders -> noisy wheel odometry -> EKF predict; camera frames -> depth
-and RGB noise -> KISS-ICP on the depth cloud -> EKF update; targets found by colour in the
-noisy RGB-D. The robot believes the EKF pose. IdealSensing (the ablation): the true pose,
-clean images, targets from the segmentation mask."""
+and RGB noise -> KISS-ICP on the depth cloud -> EKF update; targets found by the detector
+(perception/detectors.py: by colour in the noisy RGB-D unless configured otherwise). The
+estimate returned is the EKF pose. IdealSensing (the ablation): the true pose, clean images,
+targets from the segmentation mask unless configured otherwise."""
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -11,7 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from testbed.estimation.ate import RunningAte
-from testbed.perception.detection import Detection, ideal_detections
+from testbed.perception.detection import Detection
 from testbed.perception.team_mask import team_mask
 from testbed.sensors.camera_model import T_robot_camera, depth_to_points_robot
 
@@ -23,7 +24,9 @@ ICP_STRIDE = 2   # every second pixel: ~2,500 points a 128x96 frame, plenty for 
 
 @dataclass
 class Seen:
-    """One processed camera frame, as the robot has it."""
+    """One processed camera frame, as the robot has it: what it saw and where it believes it is."""
+    pose: tuple[float, float, float]   # the pose estimate after this frame
+    cov: np.ndarray            # its 3x3 covariance
     rgb: np.ndarray
     depth: np.ndarray          # metres, NaN invalid, own body removed
     detections: list[Detection]
@@ -32,8 +35,9 @@ class Seen:
 
 
 class IdealSensing:
-    def __init__(self, robot, episode):
-        self.robot, self.ep = robot, episode
+    def __init__(self, robot, episode, targets):
+        """targets: the detector (perception/detectors.py)."""
+        self.robot, self.ep, self.targets = robot, episode, targets
 
     def control_tick(self, dt: float):
         pose = self.robot.true_pose()
@@ -43,18 +47,20 @@ class IdealSensing:
         ep = self.ep
         seg = frame.seg
         depth = np.where(seg == self.robot.body, np.nan, frame.depth)
+        pose = self.robot.true_pose()
         with ep.prof.stage("detection"):
-            dets = ideal_detections(seg, ep.world.target_ids, ep.world.target_labels, ep.world.target_positions(),
-                                    ep.carry.on_floor(), eye, ep.cfg.perception.detect_range_m)
+            dets, targets = self.targets.detect(frame, eye, frame.rgb, depth, pose, self.robot,
+                                                self.targets.labels(frame, frame.rgb))
         moving = [rb.body for rb, other in zip(ep.robots, ep.agents) if other.alive]
-        return Seen(frame.rgb, depth, dets, np.isin(seg, ep.target_ids), np.isin(seg, moving))
+        return Seen(pose, np.zeros((3, 3)), frame.rgb, depth, dets, targets, np.isin(seg, moving))
 
     def ate(self) -> dict:
         return {}
 
 
 class RealisticSensing:
-    def __init__(self, robot, episode, index: int, rng: np.random.Generator, detector):
+    def __init__(self, robot, episode, index: int, rng: np.random.Generator, targets):
+        """targets: the detector (perception/detectors.py)."""
         from testbed.estimation.icp import Localizer
         from testbed.sensors.depth_noise import DepthNoise
         from testbed.sensors.proprioception import Proprioception
@@ -74,7 +80,7 @@ class RealisticSensing:
                                       min_range_m=cam.min_range_m, max_range_m=cam.max_range_m)
         self.rgb_noise = RgbNoise(cfg.sensors.rgb_noise, cfg.noise.scale, r_rgb)
         self.T_robot_cam = T_robot_camera(robot.cam_x, robot.cam_z)
-        self.detector = detector
+        self.targets = targets
         self.track = RunningAte(TRACKS)   # every control tick
 
     def control_tick(self, dt: float):
@@ -96,26 +102,24 @@ class RealisticSensing:
             depth = self.depth_noise.apply(clean)
             rgb = self.rgb_noise.apply(frame.rgb)
         team = team_mask(rgb)
-        label = self.detector.classify(rgb)   # target colour per pixel, for ICP and detection
+        label = self.targets.labels(frame, rgb)   # target label per pixel, for ICP and detection
         with prof.stage("icp"):
             # teammates and boxes (carried ones ride on teammates) move: never register the
             # scan against them
             movable = team | (label >= 0)
             static = np.where(movable, np.nan, depth)
             self.loc.camera_frame(depth_to_points_robot(static, self.K, self.T_robot_cam, stride=ICP_STRIDE))
-        pose = tuple(self.loc.pose_ekf)
-        agent.pose, agent.cov = pose, self.loc.cov
+        pose, cov = tuple(self.loc.pose_ekf), self.loc.cov
         with prof.stage("detection"):
-            dets, targets = self.detector.detect(rgb, depth, self.K, pose, self.robot.cam_x, self.robot.cam_z,
-                                                 target_size=self.cfg.world.targets.size, label=label)
+            dets, targets = self.targets.detect(frame, eye, rgb, depth, pose, self.robot, label)
         dets = [d for d in dets if not_a_target_place(agent, d.xyz) is None]
-        return Seen(rgb, depth, dets, targets, team | self._teammate_pixels(depth, pose, agent))
+        return Seen(pose, cov, rgb, depth, dets, targets, team | self._teammate_pixels(depth, pose, agent))
 
-    def position_fix(self, fix, agent) -> None:
-        """Fuse a position fix (scene/relocalize.py) into the filter; the agent believes the
-        result."""
+    def position_fix(self, fix):
+        """Fuse a position fix (scene/relocalize.py) into the filter; returns the new pose
+        estimate and its covariance."""
         self.loc.position_fix(fix.z, fix.R)
-        agent.pose, agent.cov = tuple(self.loc.pose_ekf), self.loc.cov
+        return tuple(self.loc.pose_ekf), self.loc.cov
 
     def _teammate_pixels(self, depth, pose, agent) -> np.ndarray:
         """Pixels whose point lies near a teammate's last known position."""

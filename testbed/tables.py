@@ -53,6 +53,19 @@ def parse_events(cells: list) -> pa.Array:
     return pa.array(out, EVENT_TYPE)
 
 
+def event_strings(items) -> list[str]:
+    """One trace row's structured events back in their text form ('kind', 'kind:id', 'fix:dx:dy')."""
+    out = []
+    for ev in items if items is not None else ():
+        if ev.get("dx_m") is not None:
+            out.append(f"{ev['kind']}:{ev['dx_m']:+.2f}:{ev['dy_m']:+.2f}")
+        elif ev.get("entity") is not None:
+            out.append(f"{ev['kind']}:{ev['entity']}")
+        else:
+            out.append(ev["kind"])
+    return out
+
+
 STATUS_NAMES = tuple(s.name.lower() for s in sorted(Status))
 ENTITY_ID = "(robot that first saw it << 16) | its track number on that robot"
 
@@ -232,7 +245,7 @@ def shape(table: pa.Table, columns: dict[str, Col] | None, name: str, describe=N
 
 def codes(names, col: Col) -> np.ndarray:
     """A code column read back as names (e.g. entity status) as its integer codes again, for
-    code that works on codes (testbed.scene.trace_checks)."""
+    code that works on codes (testbed.scoring.trace_checks)."""
     index = {n: i for i, n in enumerate(col.names)}
     return np.array([index[n] for n in names], dtype=np.int64)
 

@@ -97,7 +97,8 @@ def test_recording_changes_no_metric(recorded, tmp_path):
     cfg = resolve("small", "semantic", 2, None, STEPS, "ideal", (), ())
     plain = run_to_dir(cfg, tmp_path / "plain", plot=False)
     live = json.loads((recorded / "metrics.json").read_text())
-    plain.pop("wall_s"), live.pop("wall_s")
+    for m in (plain, live):
+        m.pop("wall_s"), m.pop("provenance")   # when and where it ran
     assert json.loads(json.dumps(plain)) == live
     assert not (tmp_path / "plain" / "episode.rrd").exists() and (tmp_path / "plain" / "layout.json").exists()
 

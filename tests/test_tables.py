@@ -83,7 +83,7 @@ def test_a_config_key_is_described_by_its_field():
 def test_the_trace_checks_rerun_on_the_file_give_the_runs_metrics(run):
     import math
 
-    from testbed.scene.trace_checks import trace_metrics
+    from testbed.scoring.trace_checks import trace_metrics
 
     cols = pq.read_table(run / "entities.parquet").to_pydict()
     cols["status"] = tables.codes(cols["status"], tables.ENTITIES["status"])

@@ -196,7 +196,7 @@ def test_the_key_changes_no_metric_and_reaches_no_output_file(tmp_path, monkeypa
     monkeypatch.delenv(KEY_ENV)
     per_run = run_to_dir(cfg, tmp_path / "random", plot=False)   # a fresh random key
     for m in (with_env, per_run):
-        m.pop("wall_s")
+        m.pop("wall_s"), m.pop("provenance")   # when and where it ran
     assert with_env == per_run and with_env["comm_bits"] > 0
     for f in (tmp_path / "env").rglob("*"):
         if f.is_file():

@@ -7,7 +7,7 @@ from collections import Counter
 
 import numpy as np
 
-from testbed.comms.channel import Channel
+from testbed import plugins
 from testbed.comms.codec import encode_sized, packet_kind
 from testbed.comms.inbox import Inbox
 from testbed.comms.keys import team_key
@@ -29,7 +29,8 @@ class Radio:
                                                key=self.key, hmac_bytes=self.hmac_bytes)
         f = cfg.faults
         blackouts = [(f.blackout_start, f.blackout_end)] if f.blackout_start >= 0 else []
-        self.channel = Channel(cfg.channel, n_robots, rng, cfg.rates.step_s, blackouts=blackouts)
+        channel_model = plugins.CHANNELS.get(cfg.channel.model)   # comms.channel.Channel by default
+        self.channel = channel_model(cfg.channel, n_robots, rng, cfg.rates.step_s, blackouts=blackouts)
         self.inboxes = [Inbox.from_config(cc, r, n_robots, self.key) for r in range(n_robots)]
         self.seq = [0] * n_robots
         self.bits_sent = 0               # bits that crossed the channel

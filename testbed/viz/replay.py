@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
+from testbed import tables
 from testbed.viz.run_tables import RunTables
 
 
@@ -56,14 +57,13 @@ def write_rrd(run: RunTables, path: Path) -> Path:
             if states.get(i) != text:
                 states[i] = text
                 lg.state(i, str(tr["state"][k]), int(tr["target"][k]), bool(tr["carrying"][k]))
-            events = str(tr["events"][k] or "")
-            lg.events(i, [e for e in events.split(";") if e])
+            lg.events(i, tables.event_strings(tr["events"][k]))
         if ent:
             idx = run.rows(ent, int(step))
             for r in [-1] if shared else rows:   # oracle: one table, logged as robot 0's
                 pick = idx[ent["robot"][idx] == r]
                 lg.objects(max(r, 0), ent["entity"][pick], ent["label"][pick], ent["x"][pick], ent["y"][pick],
-                           ent["status"][pick])
+                           tables.codes(ent["status"][pick], tables.ENTITIES["status"]))
         if run.packets:
             bits, outcomes = _packets_at(run, int(step))
             lg.bits({k: bits.get(k, 0) for k in kinds + ["total"]})
