@@ -40,7 +40,7 @@ LAYERS: list[tuple[str, tuple[str, ...]]] = [
     ("scene", ("testbed.scene", "testbed.scene.*")),
     ("coordination", ("testbed.coordination", "testbed.coordination.*")),
     ("scoring", ("testbed.scoring", "testbed.scoring.*")),
-    ("runtime", ("testbed.sensing", "testbed.agent", "testbed.episode", "testbed.pipeline", "testbed.pipeline.*",
+    ("runtime", ("testbed.sensing", "testbed.agent", "testbed.episode", "testbed.faults", "testbed.pipeline", "testbed.pipeline.*",
                  "testbed.robot.frame_pipeline", "testbed.modes", "testbed.modes.*", "testbed.plugins",
                  "testbed.registry")),
     ("report", ("testbed.report", "testbed.report.*")),

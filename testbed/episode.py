@@ -12,6 +12,7 @@ import numpy as np
 from testbed import plugins
 from testbed.agent import Agent
 from testbed.config import Config
+from testbed.faults import kill_due
 from testbed.scoring.episode_metrics import Tally, episode_metrics, truth_of
 from testbed.scoring.detection_score import DetectionScore
 from testbed.perception.mapping import ColumnRays
@@ -19,6 +20,7 @@ from testbed.pipeline import FramePipeline
 from testbed.profiling import Profiler
 from testbed.robot.diffdrive import DiffDriveRobot
 from testbed.scoring.entity_log import EntityLog
+from testbed.scoring.quality import duplicate_pursuits
 from testbed.scene.snapshots import SnapshotTaker
 from testbed.sensors.camera import RgbdCamera
 from testbed.sensors.proximity import ProximityRing
@@ -47,7 +49,7 @@ class Episode:
         to stream the trace, the entity log and the packet log to (trace.parquet,
         entities.parquet, packets.parquet) as the episode goes instead of holding them in
         memory; their write() there finishes them. observer: sees the episode as it goes and
-        changes nothing (viz/record.py's Recorder: on_world, on_frame, on_edges, on_step)."""
+        changes nothing (viz/record.py)."""
         self.cfg, self.progress, self.observer = cfg, progress, observer
         n = cfg.run.robots
         self.seeds = Seeds.split(cfg.run.seed, n)
@@ -59,20 +61,17 @@ class Episode:
         self.carry = Carry(self.world, self.robots, cfg.world.targets.size)
         self.mode = plugins.MODES.get(cfg.run.mode)(self)
         self.agents = self._make_agents(self.mode.knowledge(n))
-        self.target_ids = np.array(self.world.target_ids)
-        self.robot_ids = np.array([rb.body for rb in self.robots])
+        self.target_ids, self.robot_ids = np.array(self.world.target_ids), np.array([rb.body for rb in self.robots])
         self.detector = self._make_detector()
         self.stream_dir = None if stream_dir is None else Path(stream_dir)
         self.mode.start()
         self.sensing = self._make_sensing()
         # the ring sees boxes on the floor too (carried and parked ones collide with nothing):
         # a robot passing one must not shove it away from where the team has it mapped
-        self.proximity = ProximityRing(self.world.client, (), self.seeds.sensors,
-                                       0.01 * cfg.noise.scale, start_m=cfg.robot.radius)
+        self.proximity = ProximityRing(self.world.client, (), self.seeds.sensors, 0.01 * cfg.noise.scale,
+                                       start_m=cfg.robot.radius)
         for a, rb in zip(self.agents, self.robots):
             a.pose = rb.true_pose()   # every robot knows where it starts
-        from testbed.scoring.quality import duplicate_pursuits
-
         out = self.stream_dir
         self.trace = Trace(out and out / "trace.parquet", per_step={"duplicate_pursuits": duplicate_pursuits})
         self.prof = Profiler(cfg.run.profile)
@@ -140,7 +139,7 @@ class Episode:
         if self.observer:
             self.observer.on_world(self.layout, self.camera.K)
         for step in range(1, cfg.run.max_steps + 1):
-            self._faults(step)
+            kill_due(self.cfg.faults, step, self.agents, self.robots, self.carry)
             for _ in range(ticks):
                 self._physics_tick(t, dt)
                 t += dt
@@ -204,20 +203,6 @@ class Episode:
                 a.on_frame(seen.depth, seen.detections, t, targets=seen.targets, teammates=seen.teammates)
             frames.append((i, frame))
         self.mode.after_frames(frames, t)
-
-    def _faults(self, step: int) -> None:
-        """Fault injection from config: a robot dies (stops, drops its load, falls silent)."""
-        f = self.cfg.faults
-        if f.kill_step < 0 or not 0 <= f.kill_robot < len(self.agents):
-            return
-        a = self.agents[f.kill_robot]
-        due = step == f.kill_step or (f.kill_holding and step > f.kill_step)
-        if a.alive and due and (not f.kill_holding or a.target is not None):
-            held = a.state   # "fetch" (a claim) or "carry" (a load) when kill_holding
-            a.alive, a.state = False, "dead"
-            a.events.append(f"killed:{held}:{a.target if a.target is not None else -1}")
-            self.robots[f.kill_robot].stop()
-            self.carry.drop(f.kill_robot)
 
     def _act(self, t: float, step: int, tally: Tally) -> None:
         """Pickups and deliveries the robots asked for, done (or not) by the physics."""
