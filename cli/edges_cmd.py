@@ -3,12 +3,20 @@ write edge maps of image files as the official implementation does, and compare 
 Heavy modules (torch, pybullet) are imported inside the commands."""
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import click
 
 TRAIN_SEED = 0
 EVAL_SEED = 1_000_003   # keep equal to testbed.perception.edge_train.EVAL_SEED
+
+
+def user_weights_path() -> Path:
+    """Where `edges train` saves by default: the user's data folder, never the shipped file
+    ($XDG_DATA_HOME/testbed, else ~/.local/share/testbed)."""
+    root = os.environ.get("XDG_DATA_HOME") or Path.home() / ".local" / "share"
+    return Path(root) / "testbed" / "pidinet_tiny_sim.pt"
 
 
 @click.group()
@@ -23,7 +31,9 @@ def edges():
 @click.option("--minutes", default=14.0, show_default=True, type=click.FloatRange(0, min_open=True),
               help="wall-clock budget of the optimisation loop")
 @click.option("--out", type=click.Path(dir_okay=False), default=None,
-              help="weights file [default: the shipped testbed/data/pidinet_tiny_sim.pt]")
+              show_default="$XDG_DATA_HOME/testbed/pidinet_tiny_sim.pt, else ~/.local/share/testbed/...",
+              help="weights file; the episodes use the shipped testbed/data/pidinet_tiny_sim.pt, "
+                   "replaced only when named here")
 @click.option("--eval-images", default=200, show_default=True, type=click.IntRange(1),
               help="held-out images scored after training")
 def train(images, seed, minutes, out, eval_images):
@@ -32,10 +42,11 @@ def train(images, seed, minutes, out, eval_images):
 
     if seed == EVAL_SEED:
         raise click.UsageError(f"seed {EVAL_SEED} is the held-out evaluation seed")
+    out = Path(out) if out else user_weights_path()
+    out.parent.mkdir(parents=True, exist_ok=True)
     command = (f"testbed edges train --images {images} --seed {seed} --minutes {minutes:g}"
-               f" --eval-images {eval_images}" + (f" --out {out}" if out else ""))
-    edge_train.train(n_images=images, seed=seed, minutes=minutes,
-                     out=out or edge_train.DEFAULT_OUT, eval_images=eval_images,
+               f" --eval-images {eval_images} --out {out}")
+    edge_train.train(n_images=images, seed=seed, minutes=minutes, out=out, eval_images=eval_images,
                      command=command, log=click.echo)
 
 

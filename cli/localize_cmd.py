@@ -13,7 +13,7 @@ import click
               show_default=True, help="route length [m]")
 @click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE",
               help="config override, e.g. noise.scale=0 (repeatable)")
-@click.option("--out", type=click.Path(file_okay=False), default=None,
+@click.option("--out", type=click.Path(file_okay=False), default=None, show_default="not written",
               help="write localize.json and localize_traj.png (first seed) here")
 def localize(world, seeds, route_m, overrides, out):
     """Localization benchmark: one robot drives a fixed route on its true pose; ATE and drift

@@ -10,7 +10,8 @@ from pathlib import Path
 
 import click
 
-from testbed.config import MODES, ConfigError
+from testbed.config import MODES, ConfigError, RunConfig
+from testbed.experiments.preset_index import preset_info, preset_names
 
 
 class UserError(Exception):
@@ -65,7 +66,7 @@ def print_summary(metrics: dict, out: Path) -> None:
     click.echo(f"  {'output':<{width}}  {out}")
 
 
-@click.group(context_settings={"help_option_names": ["-h", "--help"]})
+@click.group(context_settings={"help_option_names": ["-h", "--help"], "show_default": True})
 @click.version_option(package_name="testbed")
 def cli():
     """testbed: multi-robot search and transport in PyBullet, semantic vs raw communication."""
@@ -84,13 +85,56 @@ def worlds():
         click.echo(f"{name:<12} {size[0]} x {size[1]} m, {n} targets   {path}")
 
 
+def _world_default(key: str) -> str:
+    """--help's default of a run option left to the world's config: the built-in value."""
+    return f"the world's run.{key}, else {RunConfig.model_fields[key].default}"
+
+
+def _compact(value) -> str:
+    """A default as YAML would take it: lists and flags as JSON, text as it is."""
+    return value if isinstance(value, str) else json.dumps(value, separators=(", ", ": "))
+
+
+@cli.command("config")
+@click.argument("prefix", required=False, default="")
+@click.option("--world", default=None, show_default="the built-in defaults",
+              help="show the values this world (a shipped name or a YAML path) resolves to")
+def config_cmd(prefix, world):
+    """List the config keys at or below PREFIX (e.g. noise, channel.loss): type, default, meaning.
+    Any key can be set with `--set KEY=VALUE` or in a --config YAML."""
+    from testbed import config as config_mod
+    from testbed.config_index import matching
+
+    found = matching(prefix)
+    if not found:
+        near = config_mod.suggest(prefix.strip(".").split("."))
+        raise UserError(f"no config key at or below '{prefix}'" + (f" (did you mean {near}?)" if near else ""))
+    values = None
+    if world:
+        values = config_mod.load(world).model_dump(mode="json")
+    for k in found:
+        value = k.default
+        if values is not None:
+            value = values
+            for part in k.path.split("."):
+                value = value[part]
+        click.echo(f"{k.path}  {k.type}  [default: {_compact(value)}]")
+        if k.description:
+            click.echo(f"    {k.description}")
+
+
 def common_run_options(f):
     opts = [
-        click.option("--mode", type=click.Choice(MODES), default=None, help="communication mode"),
-        click.option("--robots", type=int, default=None, help="team size (1-12)"),
-        click.option("--seed", type=int, default=None),
-        click.option("--steps", "max_steps", type=int, default=None, help="maximum steps"),
+        click.option("--mode", type=click.Choice(MODES), default=None, help="communication mode",
+                     show_default=_world_default("mode")),
+        click.option("--robots", type=int, default=None, help="team size (1-12)",
+                     show_default=_world_default("robots")),
+        click.option("--seed", type=int, default=None, show_default=_world_default("seed"),
+                     help="fixes the world layout, sensor noise and channel draws"),
+        click.option("--steps", "max_steps", type=int, default=None, help="maximum steps",
+                     show_default=_world_default("max_steps")),
         click.option("--perception", type=click.Choice(["realistic", "ideal"]), default=None,
+                     show_default="the world's perception.mode, else realistic",
                      help="ideal: ground-truth pose and segmentation (ablation)"),
         click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE",
                      help="override any config key, e.g. --set noise.scale=2 (repeatable)"),
@@ -113,8 +157,8 @@ def resolve(world, mode, robots, seed, max_steps, perception, overrides, config_
 @cli.command()
 @click.argument("world")
 @common_run_options
-@click.option("--out", type=click.Path(), default=None, help="output folder (default runs/<world>-<mode>-<time>)")
-@click.option("--profile", is_flag=True, default=None, help="time every stage")
+@click.option("--out", type=click.Path(), default=None, show_default="runs/<world>-<mode>-<time>", help="output folder")
+@click.option("--profile", is_flag=True, default=None, show_default=False, help="time every stage")
 @click.option("--no-plot", is_flag=True, help="skip the trajectory plot")
 @click.option("--json", "as_json", is_flag=True, help="print metrics.json instead of the summary")
 def run(world, mode, robots, seed, max_steps, perception, overrides, config_files, out, profile, no_plot, as_json):
@@ -144,24 +188,49 @@ def print_sweep(summary: dict) -> None:
             click.echo(f"  failed   {r['id']}: {r['error']}", err=True)
 
 
+def print_presets() -> None:
+    infos = [preset_info(n) for n in preset_names()]
+    width = max(len(i.name) for i in infos)
+    for i in infos:
+        click.echo(f"{i.name:<{width}}  {i.runs:>3} runs  {i.world:<10} {i.description}")
+
+
 @cli.command()
 @click.argument("spec", required=False, type=click.Path())
-@click.option("--preset", default=None, help="a shipped sweep instead of SPEC: pose-noise, team-size, bandwidth, loss, loss30, paper, "
-              "alignment, alignment-floor, kill, blackout")
-@click.option("--out", type=click.Path(), default=None, help="sweep folder (default sweeps/<name>)")
-@click.option("--workers", type=click.IntRange(min=1), default=None, help="parallel runs (local default 1; ray: all CPUs)")
-@click.option("--executor", type=click.Choice(["local", "ray"]), default="local")
-@click.option("--address", default=None, help="Ray cluster address (default: start a local Ray)")
-@click.option("--seeds", type=click.IntRange(min=1), default=None, help="use seeds 0..N-1 instead of the spec's")
+@click.option("--preset", type=click.Choice(preset_names()), default=None,
+              show_default="none: give SPEC", help="a shipped sweep instead of SPEC (see --list-presets)")
+@click.option("--list-presets", is_flag=True, help="list the shipped presets (name, runs, world, what they study) and exit")
+@click.option("--dry-run", is_flag=True,
+              help="print the runs, the grid and an estimate of the CPU time; run and write nothing")
+@click.option("--out", type=click.Path(), default=None, show_default="sweeps/<name>", help="sweep folder")
+@click.option("--workers", type=click.IntRange(min=1), default=None, show_default="local: 1; ray: all CPUs",
+              help="most runs at once, on a Ray cluster too")
+@click.option("--executor", type=click.Choice(["local", "ray"]), default="local",
+              help="local: processes on this machine; ray: Ray tasks, on a cluster with --address")
+@click.option("--address", default=None, show_default="start a local Ray",
+              help="Ray cluster address HOST:PORT (implies --executor ray)")
+@click.option("--seeds", type=click.IntRange(min=1), default=None, show_default="the spec's",
+              help="use seeds 0..N-1 instead of the spec's")
 @click.option("--allow-other-code", is_flag=True, help="resume a folder whose finished runs other code made")
-def sweep(spec, preset, out, workers, executor, address, seeds, allow_other_code):
+def sweep(spec, preset, list_presets, dry_run, out, workers, executor, address, seeds, allow_other_code):
     """Run a parameter sweep from a SPEC YAML or a --preset; rerun to resume."""
+    if list_presets:
+        print_presets()
+        return
     from testbed.experiments import sweep as sw
 
     if (spec is None) == (preset is None):
         raise UserError("give a sweep SPEC file or --preset NAME (one of them)")
+    if address:
+        executor = "ray"
     s = sw.with_seeds(sw.preset(preset) if preset else sw.load_spec(spec), seeds)
-    summary = sw.run_sweep(s, Path(out or f"sweeps/{s.name}"), workers=workers, executor=executor, address=address,
+    out = Path(out or f"sweeps/{s.name}")
+    if dry_run:
+        from testbed.experiments.plan import describe
+
+        click.echo(describe(s, out, workers, executor))
+        return
+    summary = sw.run_sweep(s, out, workers=workers, executor=executor, address=address,
                            allow_other_code=allow_other_code)
     print_sweep(summary)
     if summary["failed"]:
@@ -170,7 +239,8 @@ def sweep(spec, preset, out, workers, executor, address, seeds, allow_other_code
 
 @cli.command()
 @click.argument("dirs", nargs=-1, required=True, type=click.Path(exists=True, file_okay=False))
-@click.option("--out", type=click.Path(), default=None, help="report folder (default DIR/report of the first DIR)")
+@click.option("--out", type=click.Path(), default=None, show_default="DIR/report of the first DIR",
+              help="report folder")
 def report(dirs, out):
     """Write an HTML report of run and sweep folders."""
     from testbed.report.html import build
@@ -179,9 +249,10 @@ def report(dirs, out):
 
 
 @cli.command()
-@click.option("--out", type=click.Path(), default="sweeps/paper", show_default=True)
-@click.option("--workers", type=click.IntRange(min=1), default=None, help="parallel runs")
-@click.option("--seeds", type=click.IntRange(min=1), default=None, help="seeds 0..N-1 (default 0-4)")
+@click.option("--out", type=click.Path(), default="sweeps/paper", show_default=True, help="sweep folder")
+@click.option("--workers", type=click.IntRange(min=1), default=None, show_default="1", help="parallel runs")
+@click.option("--seeds", type=click.IntRange(min=1), default=None, show_default="0-4",
+              help="use seeds 0..N-1")
 @click.option("--perception", type=click.Choice(["ideal", "realistic"]), default="ideal", show_default=True,
               help="ideal: true pose, as the paper's robots; realistic: estimated pose, noisy sensing")
 @click.option("--bounds", is_flag=True,
@@ -212,12 +283,14 @@ class BenchGroup(click.Group):
 
 @cli.group(cls=BenchGroup, invoke_without_command=True, subcommand_metavar="[perception|memory ...]")
 @click.argument("world", default="warehouse")
-@click.option("--robots", type=int, default=6)
-@click.option("--mode", type=click.Choice(MODES), default="semantic")
-@click.option("--perception", type=click.Choice(["realistic", "ideal"]), default="realistic")
-@click.option("--steps", type=int, default=60)
-@click.option("--seed", type=int, default=0)
-@click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE")
+@click.option("--robots", type=int, default=6, help="team size")
+@click.option("--mode", type=click.Choice(MODES), default="semantic", help="communication mode")
+@click.option("--perception", type=click.Choice(["realistic", "ideal"]), default="realistic",
+              help="ideal: ground-truth pose and segmentation")
+@click.option("--steps", type=int, default=60, help="steps to time")
+@click.option("--seed", type=int, default=0, help="world and noise seed")
+@click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE",
+              help="override any config key, e.g. --set noise.scale=2 (repeatable)")
 @click.option("--json", "as_json", is_flag=True, help="print the figures as JSON")
 @click.pass_context
 def bench(ctx, world, robots, mode, perception, steps, seed, overrides, as_json):
@@ -240,12 +313,13 @@ def bench(ctx, world, robots, mode, perception, steps, seed, overrides, as_json)
 @click.option("--repeats", type=click.IntRange(1), default=5, show_default=True, help="timings per image and stage")
 @click.option("--edge-size", type=click.IntRange(16), default=256, show_default=True,
               help="square input of the timed edge inference (besides the camera's resolution)")
-@click.option("--seed", type=int, default=0)
+@click.option("--seed", type=int, default=0, help="world and pose seed")
 @click.option("--threads", type=click.IntRange(1), default=None,
               help="torch threads for the edge network [default: every core of this machine; "
                    "episodes use run.threads, 1 unless set, since sweeps run one per core]")
 @click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE", help="e.g. perception.edge_model=small")
-@click.option("--out", type=click.Path(dir_okay=False), default=None, help="also write the figures as JSON")
+@click.option("--out", type=click.Path(dir_okay=False), default=None, show_default="not written",
+              help="also write the figures as JSON")
 @click.option("--json", "as_json", is_flag=True, help="print the figures as JSON")
 def bench_perception(world, robots, poses, repeats, edge_size, seed, threads, overrides, out, as_json):
     """Per-image cost of render, edges, anchors and detection, single and batched across robots."""
@@ -263,19 +337,20 @@ def bench_perception(world, robots, poses, repeats, edge_size, seed, threads, ov
 
 @bench.command("memory")
 @click.argument("world", default="warehouse")
-@click.option("--robots", type=click.IntRange(1, 12), default=6, show_default=True)
-@click.option("--mode", type=click.Choice(MODES), default="semantic", show_default=True)
+@click.option("--robots", type=click.IntRange(1, 12), default=6, show_default=True, help="team size")
+@click.option("--mode", type=click.Choice(MODES), default="semantic", show_default=True, help="communication mode")
 @click.option("--steps", type=click.IntRange(2), default=1000, show_default=True,
               help="steps to run (the episode goes on after the last delivery)")
 @click.option("--every", type=click.IntRange(1), default=50, show_default=True, help="sample every this many steps")
 @click.option("--baseline", type=click.IntRange(1), default=100, show_default=True,
               help="growth is measured from this step on")
-@click.option("--seed", type=int, default=0)
+@click.option("--seed", type=int, default=0, help="world and noise seed")
 @click.option("--heap", is_flag=True, help="also trace the Python heap (tracemalloc: slow) and list what grew")
 @click.option("--trim/--no-trim", default=True, show_default=True,
               help="also measure RSS after malloc_trim (memory live, not kept by the allocator) and judge on it")
 @click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE", help="e.g. perception.mode=ideal")
-@click.option("--out", type=click.Path(dir_okay=False), default=None, help="also write the figures as JSON")
+@click.option("--out", type=click.Path(dir_okay=False), default=None, show_default="not written",
+              help="also write the figures as JSON")
 @click.option("--json", "as_json", is_flag=True, help="print the figures as JSON")
 def bench_memory(world, robots, mode, steps, every, baseline, seed, heap, trim, overrides, out, as_json):
     """Memory over one long episode: RSS every --every steps, the sizes of what could grow,
@@ -305,6 +380,9 @@ _register_commands_from_modules()
 def main(argv=None):
     try:
         cli.main(args=argv, prog_name="testbed", standalone_mode=False)
+    except click.exceptions.NoArgsIsHelpError as e:   # bare `testbed` or `testbed edges`: help, exit 0
+        click.echo(e.ctx.get_help())
+        return 0
     except click.exceptions.Abort:
         fail("interrupted", 130)
     except KeyboardInterrupt:

@@ -4,6 +4,7 @@ error line (ConfigError) for anything a user can get wrong."""
 from __future__ import annotations
 
 import copy
+import difflib
 from pathlib import Path
 from typing import Any, Literal
 
@@ -196,6 +197,9 @@ def _one_line(err: ValidationError) -> str:
     e = err.errors()[0]
     where = ".".join(str(p) for p in e["loc"]) or "config"
     msg = e["msg"].removeprefix("Value error, ")
+    if e["type"] == "extra_forbidden":
+        near = suggest([str(p) for p in e["loc"] if not isinstance(p, int)])
+        msg = "unknown key" + (f" (did you mean {near}?)" if near else "")
     more = f" (and {len(err.errors()) - 1} more)" if len(err.errors()) > 1 else ""
     return f"{where}: {msg}{more}"
 
@@ -227,13 +231,42 @@ def merge(base: dict, over: dict) -> dict:
     return out
 
 
+def suggest(keys: list[str]) -> str | None:
+    """The known key(s) nearest to a mistyped one: a close name in the section where the path
+    leaves the tree (noise.scal -> noise.scale), else keys of that name in other sections
+    (loss -> channel.loss)."""
+    from testbed.config_index import keys as all_keys
+
+    leaves: dict[str, list[str]] = {}
+    for key in all_keys():
+        leaves.setdefault(key.path.rsplit(".", 1)[-1], []).append(key.path)
+    model: Any = Config
+    for i, k in enumerate(keys):
+        fields = getattr(model, "model_fields", None)
+        if fields is None:
+            return None
+        if k not in fields:
+            if len(keys) == 1 and k in leaves:    # a key without its section
+                return " or ".join(leaves[k][:3])
+            near = difflib.get_close_matches(k, list(fields), n=1)
+            if near:
+                return ".".join(keys[:i] + near)
+            break
+        ann = fields[k].annotation
+        model = ann if isinstance(ann, type) and issubclass(ann, Section) else None
+    near = difflib.get_close_matches(keys[-1], list(leaves), n=1)
+    return " or ".join(leaves[near[0]][:3]) if near else None
+
+
 def _known_path(keys: list[str]) -> None:
     """Raise ConfigError unless keys name a field of the Config tree."""
     model: Any = Config
     for i, k in enumerate(keys):
         fields = getattr(model, "model_fields", None)
         if fields is None or k not in fields:
-            raise ConfigError(f"unknown config key: {'.'.join(keys[:i + 1])}")
+            near = suggest(keys)
+            raise ConfigError(f"unknown config key: {'.'.join(keys[:i + 1])}"
+                              + (f" (did you mean {near}?)" if near else ""))
         ann = fields[k].annotation
         model = ann if isinstance(ann, type) and issubclass(ann, Section) else None
 

@@ -183,3 +183,58 @@ def test_presets_are_valid():
     assert len(sw.points(sw.with_seeds(sw.preset("paper"), 1))) == 4
     with pytest.raises(ConfigError, match="unknown preset"):
         sw.preset("nope")
+
+
+HEAD = ("import sys, ray; ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False); "
+        "print(ray.get_runtime_context().gcs_address, flush=True); sys.stdin.read(); ray.shutdown()")
+
+
+def test_ray_cluster_runs_no_more_than_workers_at_once(tmp_path):
+    """A Ray head on this machine stands in for a cluster: with --workers 1 its two CPUs run
+    one task at a time (each run's params.json is written at its start, metrics.json at its end)."""
+    pytest.importorskip("ray")
+    head = subprocess.Popen([sys.executable, "-c", HEAD], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                            stderr=subprocess.DEVNULL, text=True)
+    try:
+        address = head.stdout.readline().strip()
+        assert address, "the Ray head did not start"
+        spec = sw.parse_spec({**SPEC, "base": {**SPEC["base"], "run.max_steps": 5},
+                              "grid": {"mode": ["oracle", "none"], "robots": [1]}, "seeds": [0]})
+        summary = sw.run_sweep(spec, tmp_path, workers=1, executor="ray", address=address, progress=False)
+    finally:
+        head.stdin.close()
+        head.wait(timeout=60)
+    assert summary["ok"] == 2
+    meta = json.loads((tmp_path / "meta.json").read_text())
+    assert (meta["executor"], meta["workers"], meta["address"]) == ("ray", 1, address)
+    spans = sorted(((d / "params.json").stat().st_mtime, (d / "metrics.json").stat().st_mtime)
+                   for d in (tmp_path / "runs").iterdir())
+    assert all(nxt[0] >= prev[1] for prev, nxt in zip(spans, spans[1:])), spans
+
+
+def test_unreachable_ray_address_fails_fast_and_writes_nothing(tmp_path):
+    spec = tmp_path / "spec.yaml"
+    spec.write_text(yaml.safe_dump(SPEC))
+    t0 = time.monotonic()
+    r = subprocess.run([sys.executable, "-m", "testbed", "sweep", str(spec), "--address", "127.0.0.1:1",
+                        "--out", str(tmp_path / "o")], capture_output=True, text=True, timeout=60)
+    assert time.monotonic() - t0 < 30
+    assert r.returncode == 2 and r.stderr.strip().count("\n") == 0, r.stderr
+    assert "cannot reach the Ray cluster at 127.0.0.1:1" in r.stderr
+    assert not (tmp_path / "o").exists()
+
+
+def test_address_without_ray_executor_is_refused(tmp_path):
+    with pytest.raises(ConfigError, match="--executor ray"):
+        sw.run_sweep(sw.parse_spec(SPEC), tmp_path / "o", address="127.0.0.1:1", progress=False)
+    assert not (tmp_path / "o").exists()
+
+
+def test_preset_index_agrees_with_the_parsed_presets():
+    from testbed.experiments.preset_index import preset_info
+
+    for name in sw.preset_names():
+        info, spec = preset_info(name), sw.preset(name)
+        assert info.runs == len(sw.points(spec)) and info.world == spec.world
+        assert info.description and "\n" not in info.description
+    assert preset_info("pose-noise").runs == 50

@@ -3,6 +3,7 @@ own folder DIR/runs/<id>, and the tidy table DIR/results.parquet is rebuilt from
 
 Spec:
     name: pose-noise                  # optional; default: the file's stem
+    description: one line for --list-presets   # optional
     world: warehouse                  # shipped name or a world YAML (relative to the spec)
     base: {run.robots: 4}             # dotted config keys applied to every run
     grid: {noise.scale: [0, 1, 2], mode: [semantic, raw]}   # every combination is run
@@ -24,14 +25,17 @@ import datetime as _dt
 import hashlib
 import itertools
 import json
+import logging
 import os
 import re
+import socket
 import subprocess
 import sys
+import threading
 import traceback
+import contextlib
 from contextlib import contextmanager
 from dataclasses import dataclass
-from importlib import resources
 from pathlib import Path
 from typing import Any, Callable
 
@@ -39,13 +43,17 @@ import yaml
 
 from testbed import config
 from testbed.config import ConfigError
+from testbed.experiments.preset_index import preset_names, preset_path  # noqa: F401 - preset_names is API
 from testbed.experiments.results import (FAILED, PARAMS, read_run, run_status, write_atomic,
                                          write_json, write_table)
 
-SPEC_KEYS = ("name", "world", "base", "grid", "seeds")
+SPEC_KEYS = ("name", "description", "world", "base", "grid", "seeds")
 EXECUTORS = ("local", "ray")
 # one thread per run: parallelism comes from running several runs, not from BLAS/torch threads
 THREAD_ENV = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+# an unreachable --address fails within this many seconds (TCP probe, then ray.init)
+RAY_PROBE_S = 5.0
+RAY_CONNECT_S = 15.0
 
 
 @dataclass(frozen=True)
@@ -56,6 +64,7 @@ class Spec:
     grid: dict[str, list]         # full dotted key -> values
     seeds: list[int]
     world_path: str               # where to load the world from (absolute for a file)
+    description: str = ""
 
     def resolved(self) -> dict:
         return {"name": self.name, "world": self.world, "base": self.base, "grid": self.grid,
@@ -136,7 +145,7 @@ def parse_spec(data: dict, name: str = "sweep", root: Path | None = None) -> Spe
     if both:
         raise ConfigError(f"sweep spec: {sorted(both)[0]} is in both base and grid")
     return Spec(str(data.get("name") or name), world, base, grid, _seeds(data.get("seeds", 1)),
-                world_path)
+                world_path, str(data.get("description") or ""))
 
 
 def load_spec(path: str | Path) -> Spec:
@@ -144,13 +153,8 @@ def load_spec(path: str | Path) -> Spec:
     return parse_spec(config.read_yaml(path), name=path.stem, root=path.parent.resolve())
 
 
-def preset_names() -> list[str]:
-    root = resources.files("testbed.experiments") / "presets"
-    return sorted(p.name[:-5] for p in root.iterdir() if p.name.endswith(".yaml"))
-
-
 def preset(name: str) -> Spec:
-    path = resources.files("testbed.experiments") / "presets" / f"{name}.yaml"
+    path = preset_path(name)
     if not path.is_file():
         raise ConfigError(f"unknown preset '{name}' (known: {', '.join(preset_names())})")
     return parse_spec(yaml.safe_load(path.read_text()), name=name)
@@ -264,34 +268,90 @@ def run_local(tasks: list[dict], workers: int | None, on_done: Callable[[dict], 
             pool.shutdown(wait=True, cancel_futures=True)
 
 
-def run_ray(tasks: list[dict], workers: int | None, on_done: Callable[[dict], None],
-            address: str | None = None) -> None:
-    """Ray tasks calling the same worker. With an address, an existing cluster (its nodes need
-    testbed installed and the sweep folder on a shared file system); else a local instance.
-    A Ray already initialised by the caller is used as it is."""
+def probe_address(address: str, timeout_s: float = RAY_PROBE_S) -> None:
+    """A TCP connect to HOST:PORT (or ray://HOST:PORT) with a timeout, so that an unreachable
+    cluster fails at once and before anything is written; 'auto' is left to Ray."""
+    if address in ("auto", "local"):
+        return
+    host, _, port = address.split("://", 1)[-1].rpartition(":")
+    if not host or not port.isdigit():
+        raise ConfigError(f"--address {address}: expected HOST:PORT (e.g. 10.0.0.5:6379) or ray://HOST:PORT")
+    try:
+        socket.create_connection((host.strip("[]"), int(port)), timeout=timeout_s).close()
+    except OSError as e:
+        raise ConfigError(f"cannot reach the Ray cluster at {address}: {e.strerror or e}") from None
+
+
+def _init_within(ray, timeout_s: float, **kw) -> None:
+    """ray.init in a daemon thread, so that a head which accepts the connection but never
+    answers as Ray does fails after timeout_s instead of hanging the sweep."""
+    result: dict[str, BaseException] = {}
+
+    def init():
+        try:
+            ray.init(**kw)
+        except BaseException as e:  # noqa: BLE001 - handed to the caller below
+            result["error"] = e
+
+    from testbed.sim.quiet import quiet_stderr
+
+    t = threading.Thread(target=init, daemon=True, name="ray-init")
+    with quiet_stderr():   # Ray's C++ client logs each retry there; the error comes back as one line
+        t.start()
+        t.join(timeout_s)
+    if t.is_alive():
+        raise ConfigError(f"no answer from the Ray cluster at {kw['address']} within {timeout_s:.0f} s")
+    if "error" in result:
+        msg = " ".join(str(result["error"]).split())[:200]
+        raise ConfigError(f"cannot connect to the Ray cluster at {kw['address']}: {msg}") from None
+
+
+@contextmanager
+def ray_session(workers: int | None, address: str | None):
+    """Connect to the cluster at address (or start a local Ray of `workers` CPUs) and yield the
+    number of runs to keep in flight: workers, else every CPU the cluster has. A Ray already
+    initialised by the caller is used as it is."""
     try:
         import ray
     except ImportError:
         raise ConfigError("--executor ray needs ray: pip install 'ray[default]'") from None
     started = not ray.is_initialized()
     if started:
-        kw: dict[str, Any] = {"address": address} if address else {"num_cpus": workers, "include_dashboard": False}
-        ray.init(log_to_driver=False, runtime_env={"env_vars": THREAD_ENV}, **kw)
-    remote = ray.remote(num_cpus=1)(run_one)
+        if address:
+            probe_address(address)
+        kw: dict[str, Any] = {"log_to_driver": False, "runtime_env": {"env_vars": THREAD_ENV}}
+        if address:
+            _init_within(ray, RAY_CONNECT_S, address=address, logging_level=logging.ERROR, **kw)
+        else:   # a local Ray: nothing to wait for but its start, however slow the machine
+            ray.init(num_cpus=workers, include_dashboard=False, **kw)
     try:
-        pending = {remote.remote(t): t for t in tasks}
-        while pending:
-            done, _ = ray.wait(list(pending), num_returns=1)
-            for ref in done:
-                task = pending.pop(ref)
-                try:
-                    row = ray.get(ref)
-                except Exception as e:  # noqa: BLE001 - the Ray worker died or the task was lost
-                    row = _record_failure(task, e)
-                on_done(row)
+        yield workers or max(1, int(ray.cluster_resources().get("CPU", 1)))
     finally:
         if started:
             ray.shutdown()
+
+
+def run_ray(tasks: list[dict], in_flight: int, on_done: Callable[[dict], None]) -> None:
+    """Ray tasks calling the same worker, at most in_flight of them submitted at a time (so
+    --workers caps a cluster too). With an address the nodes need testbed installed and the
+    sweep folder on a shared file system."""
+    import ray
+
+    remote = ray.remote(num_cpus=1)(run_one)
+    queue = list(tasks)
+    pending: dict[Any, dict] = {}
+    while queue or pending:
+        while queue and len(pending) < in_flight:
+            task = queue.pop(0)
+            pending[remote.remote(task)] = task
+        done, _ = ray.wait(list(pending), num_returns=1)
+        for ref in done:
+            task = pending.pop(ref)
+            try:
+                row = ray.get(ref)
+            except Exception as e:  # noqa: BLE001 - the Ray worker died or the task was lost
+                row = _record_failure(task, e)
+            on_done(row)
 
 
 # ---------------------------------------------------------------- the sweep
@@ -384,28 +444,31 @@ def run_sweep(spec: Spec, out: str | Path, workers: int | None = None, executor:
     A folder whose finished runs were made by other code is refused unless allow_other_code."""
     if executor not in EXECUTORS:
         raise ConfigError(f"unknown executor '{executor}' (expected {', '.join(EXECUTORS)})")
+    if address and executor != "ray":
+        raise ConfigError("--address is a Ray cluster's: use it with --executor ray")
     pts = check(spec)
     out = Path(out).resolve()
     fingerprint = code_fingerprint(spec.world_path)
     _check_same_code(out, fingerprint, allow_other_code)
-    (out / "runs").mkdir(parents=True, exist_ok=True)
-    write_atomic(out / "sweep.yaml", yaml.safe_dump(spec.resolved(), sort_keys=False))
-    write_json(out / "meta.json", {**package_meta(), "code_fingerprint": fingerprint,
-                                   "date": _dt.datetime.now(_dt.timezone.utc).isoformat(),
-                                   "executor": executor, "workers": workers, "address": address,
-                                   "name": spec.name, "runs": len(pts)})
-    todo = [{"id": p.id, "dir": str(out / "runs" / p.id), "world": spec.world_path,
-             "params": p.params, "plot": plot}
-            for p in pts if run_status(out / "runs" / p.id) != "ok"]
-    bar = _Progress(len(pts), len(pts) - len(todo), progress)
-    try:
-        if executor == "ray":
-            run_ray(todo, workers, bar, address)
-        else:
-            run_local(todo, workers, bar)
-    finally:
-        bar.close()
-        rows = collect(out, pts)
+    with (ray_session(workers, address) if executor == "ray" else contextlib.nullcontext(workers or 1)) as cap:
+        (out / "runs").mkdir(parents=True, exist_ok=True)   # only once the cluster answered
+        write_atomic(out / "sweep.yaml", yaml.safe_dump(spec.resolved(), sort_keys=False))
+        write_json(out / "meta.json", {**package_meta(), "code_fingerprint": fingerprint,
+                                       "date": _dt.datetime.now(_dt.timezone.utc).isoformat(),
+                                       "executor": executor, "workers": cap, "address": address,
+                                       "name": spec.name, "runs": len(pts)})
+        todo = [{"id": p.id, "dir": str(out / "runs" / p.id), "world": spec.world_path,
+                 "params": p.params, "plot": plot}
+                for p in pts if run_status(out / "runs" / p.id) != "ok"]
+        bar = _Progress(len(pts), len(pts) - len(todo), progress)
+        try:
+            if executor == "ray":
+                run_ray(todo, cap, bar)
+            else:
+                run_local(todo, cap, bar)
+        finally:
+            bar.close()
+            rows = collect(out, pts)
     status = [r["status"] for r in rows]
     return {"out": out, "runs": len(pts), "skipped": len(pts) - len(todo), "ok": status.count("ok"),
             "failed": status.count("failed"), "rows": rows}

@@ -1,9 +1,9 @@
 # The alignment preset's floor: the same runs with every odometry and gyro noise term at zero
 # (the depth and RGB noise stay at twice nominal), so what pose error is left comes from
 # KISS-ICP and the filter on noisy depth. The gap between the alignment preset's aligned arm
-# and this one's is all that better cooperative localization could still win at 2x noise
-# (docs/NOTES.md, issue 6).
+# and this one's is all that better cooperative localization could still win at 2x noise.
 name: alignment-floor
+description: The alignment preset with odometry and gyro noise at zero, the floor that better localization could reach
 world: warehouse
 base: {mode: semantic, run.robots: 4, noise.scale: 2.0, run.max_steps: 300,
        noise.alpha: [0, 0, 0, 0], noise.wheel_radius_std: 0, noise.track_std: 0,

@@ -4,8 +4,9 @@
 # over seeds) between the two arms: `testbed report` on the sweep folder tabulates them.
 # 300 steps: the scene is scored where it stands then, whether or not the mission is done.
 # Any change moves every run (who goes where follows what each robot believes), so five
-# seeds barely separate 10 % effects: add `--seeds 10` or more (docs/NOTES.md, issue 6).
+# seeds barely separate 10 % effects: add `--seeds 10` or more.
 name: alignment
+description: Cross-robot frame alignment on vs off, semantic mode at twice nominal noise, 4 robots
 world: warehouse
 base: {mode: semantic, run.robots: 4, noise.scale: 2.0, run.max_steps: 300}
 grid:

@@ -3,6 +3,7 @@
 # once (targets_delivered == targets_total, completed), on every seed. Ideal perception, so
 # that what is measured is the protocol (claim lapse, soft-state claims), not localization.
 name: kill
+description: Robot 1 dies while holding a claim or a load, semantic, ideal perception
 world: warehouse
 base: {run.robots: 4, perception.mode: ideal, faults.kill_robot: 1, faults.kill_step: 40,
        faults.kill_holding: true}

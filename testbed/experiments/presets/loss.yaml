@@ -1,5 +1,6 @@
 # Sensitivity to packet loss (Bernoulli loss probability per packet), 4 robots.
 name: loss
+description: Sensitivity to Bernoulli packet loss 0-50 %, semantic vs raw, 4 robots
 world: warehouse
 base: {run.robots: 4, channel.loss_model: bernoulli}
 grid:
