@@ -29,20 +29,23 @@ def load_config(world: str, config_files, overrides, **run):
     return config.load(world, list(config_files), list(overrides), **run)
 
 
-def progress_bar(total_steps: int, label: str):
-    """A tqdm bar on a terminal, nothing otherwise. Returns (callback, close)."""
-    if not sys.stderr.isatty():
-        return None, lambda: None
-    from tqdm import tqdm
+def progress_bar(max_steps: int, label: str):
+    """On a terminal, a bar of targets delivered with the step beside it, left on screen at the
+    end; nothing otherwise. Returns (callback, close)."""
+    from testbed import progress as pg
 
-    bar = tqdm(total=total_steps, desc=label, unit="step", leave=False, dynamic_ncols=True)
+    if not pg.on_terminal():
+        return None, lambda: None
+    bars = []
 
     def update(step, delivered, targets):
-        bar.n = step
-        bar.set_postfix_str(f"delivered {delivered}/{targets}", refresh=False)
-        bar.refresh()
+        if not bars:   # the number of targets is known once the world is built
+            bars.append(pg.new_bar(total=targets, desc=label, unit="target"))
+        bars[0].n = delivered
+        bars[0].set_postfix_str(pg.run_postfix(step, max_steps), refresh=False)
+        bars[0].refresh()
 
-    return update, bar.close
+    return update, lambda: bars and bars[0].close()
 
 
 SUMMARY_KEYS = ["world", "mode", "perception", "robots", "seed", "completed", "steps", "targets_delivered",

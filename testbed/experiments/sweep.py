@@ -41,7 +41,7 @@ from typing import Any, Callable
 
 import yaml
 
-from testbed import config
+from testbed import config, progress
 from testbed.config import ConfigError
 from testbed.experiments.preset_index import preset_names, preset_path  # noqa: F401 - preset_names is API
 from testbed.experiments.results import (FAILED, PARAMS, read_run, run_status, write_atomic,
@@ -210,9 +210,13 @@ def _record_failure(task: dict, error: BaseException) -> dict:
     return read_run(run_dir)
 
 
-def run_one(task: dict) -> dict:
+STEP_EVERY = 5   # steps between progress reports of a run in another process
+
+
+def run_one(task: dict, steps=None) -> dict:
     """The worker: run one point into its folder and return its table row. A run that raises
-    is recorded in failed.json; only an interrupt escapes."""
+    is recorded in failed.json; only an interrupt escapes. steps: a mapping (a callable's
+    __setitem__ target, local or a multiprocessing proxy) that gets run id -> step as it runs."""
     from testbed.runner import run_to_dir
 
     run_dir = Path(task["dir"])
@@ -221,7 +225,13 @@ def run_one(task: dict) -> dict:
     write_json(run_dir / PARAMS, {"id": task["id"], "world": task["world"], "params": task["params"]})
     try:
         cfg = config.load(task["world"], overrides=task["params"])
-        run_to_dir(cfg, run_dir, plot=task.get("plot", True))
+        report = None
+        if steps is not None:
+            def report(step, _delivered, _targets):
+                if step % STEP_EVERY == 0 or step == 1:
+                    steps[task["id"]] = step
+            steps[task["id"]] = 0
+        run_to_dir(cfg, run_dir, progress=report, plot=task.get("plot", True))
     except Exception as e:  # noqa: BLE001 - any failure of one run is data, not the end of the sweep
         return _record_failure(task, e)
     return read_run(run_dir)
@@ -244,26 +254,37 @@ def _single_threaded_env():
                 os.environ[k] = v
 
 
-def run_local(tasks: list[dict], workers: int | None, on_done: Callable[[dict], None]) -> None:
+def run_local(tasks: list[dict], workers: int | None, on_done: Callable[[dict], None], bar=None) -> None:
     """workers <= 1: in this process, one after another. Otherwise a process pool; 'spawn'
-    because pybullet and torch do not survive a fork of a process that already loaded them."""
+    because pybullet and torch do not survive a fork of a process that already loaded them.
+    bar: a _Progress whose `steps` the runs report their step to (only when it shows)."""
+    showing = bar is not None and bar.bar is not None
     if (workers or 1) <= 1:
         for t in tasks:
-            on_done(run_one(t))
+            on_done(run_one(t, bar.steps if showing else None))
         return
     import multiprocessing
-    from concurrent.futures import ProcessPoolExecutor, as_completed
+    from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 
-    with _single_threaded_env():
-        pool = ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn"))
+    ctx = multiprocessing.get_context("spawn")
+    with _single_threaded_env(), (ctx.Manager() if showing else contextlib.nullcontext()) as manager:
+        steps = manager.dict() if showing else None
+        pool = ProcessPoolExecutor(workers, mp_context=ctx)
         try:
-            futures = {pool.submit(run_one, t): t for t in tasks}
-            for f in as_completed(futures):
-                try:
-                    row = f.result()
-                except Exception as e:  # noqa: BLE001 - the worker process itself died
-                    row = _record_failure(futures[f], e)
-                on_done(row)
+            futures = {pool.submit(run_one, t, steps): t for t in tasks}
+            pending = set(futures)
+            while pending:
+                done, pending = wait(pending, timeout=1.0, return_when=FIRST_COMPLETED)
+                if showing:
+                    bar.show(dict(steps))
+                for f in done:
+                    try:
+                        row = f.result()
+                    except Exception as e:  # noqa: BLE001 - the worker process itself died
+                        row = _record_failure(futures[f], e)
+                    if showing:
+                        steps.pop(futures[f]["id"], None)
+                    on_done(row)
         finally:
             pool.shutdown(wait=True, cancel_futures=True)
 
@@ -331,7 +352,7 @@ def ray_session(workers: int | None, address: str | None):
             ray.shutdown()
 
 
-def run_ray(tasks: list[dict], in_flight: int, on_done: Callable[[dict], None]) -> None:
+def run_ray(tasks: list[dict], in_flight: int, on_done: Callable[[dict], None], bar=None) -> None:
     """Ray tasks calling the same worker, at most in_flight of them submitted at a time (so
     --workers caps a cluster too). With an address the nodes need testbed installed and the
     sweep folder on a shared file system."""
@@ -344,6 +365,8 @@ def run_ray(tasks: list[dict], in_flight: int, on_done: Callable[[dict], None]) 
         while queue and len(pending) < in_flight:
             task = queue.pop(0)
             pending[remote.remote(task)] = task
+        if bar is not None:
+            bar.show({t["id"]: None for t in pending.values()})   # in flight; their steps stay remote
         done, _ = ray.wait(list(pending), num_returns=1)
         for ref in done:
             task = pending.pop(ref)
@@ -407,25 +430,44 @@ def _check_same_code(out: Path, fingerprint: str, allow_other_code: bool) -> Non
 
 
 class _Progress:
-    """A tqdm bar of runs (done, failed, time left) on a terminal; silent otherwise."""
+    """On a terminal, a tqdm bar of runs (done, failed, time left) naming the runs in progress
+    and their step; silent otherwise. Runs in this process write their step into `steps`."""
 
     def __init__(self, total: int, done: int, enabled: bool):
         self.failed = 0
         self.bar = None
-        if enabled and sys.stderr.isatty():
-            from tqdm import tqdm
+        self.steps: dict[str, int | None] = {}
+        if enabled and progress.on_terminal():
+            self.bar = progress.new_bar(total=total, initial=done, unit="run", desc="sweep")
+            self.steps = _Redraw(self)
 
-            self.bar = tqdm(total=total, initial=done, unit="run", desc="sweep", dynamic_ncols=True)
+    def show(self, running: dict[str, int | None]) -> None:
+        if self.bar is not None:
+            self.bar.set_postfix_str(progress.sweep_postfix(self.failed, running), refresh=True)
 
     def __call__(self, row: dict) -> None:
         self.failed += row["status"] == "failed"
+        if isinstance(self.steps, _Redraw):
+            self.steps.clear()
         if self.bar is not None:
-            self.bar.set_postfix_str(f"failed {self.failed}", refresh=False)
+            self.bar.set_postfix_str(progress.sweep_postfix(self.failed, {}), refresh=False)
             self.bar.update(1)
 
     def close(self) -> None:
         if self.bar is not None:
             self.bar.close()
+
+
+class _Redraw(dict):
+    """The steps of the run in this process: every report redraws the bar."""
+
+    def __init__(self, owner: _Progress):
+        super().__init__()
+        self.owner = owner
+
+    def __setitem__(self, key, value):
+        super().__setitem__(key, value)
+        self.owner.show(dict(self))
 
 
 def collect(out: Path, pts: list[Point]) -> list[dict]:
@@ -463,9 +505,9 @@ def run_sweep(spec: Spec, out: str | Path, workers: int | None = None, executor:
         bar = _Progress(len(pts), len(pts) - len(todo), progress)
         try:
             if executor == "ray":
-                run_ray(todo, cap, bar)
+                run_ray(todo, cap, bar, bar if bar.bar is not None else None)
             else:
-                run_local(todo, cap, bar)
+                run_local(todo, cap, bar, bar)
         finally:
             bar.close()
             rows = collect(out, pts)
