@@ -238,3 +238,28 @@ def test_preset_index_agrees_with_the_parsed_presets():
         assert info.runs == len(sw.points(spec)) and info.world == spec.world
         assert info.description and "\n" not in info.description
     assert preset_info("pose-noise").runs == 50
+
+
+def test_cpu_estimate_scales_the_measured_run():
+    from testbed import config
+    from testbed.experiments.plan import MEASURED, run_cpu_s
+
+    m = MEASURED[("warehouse", "realistic")]
+    base = config.load("warehouse", overrides=["perception.mode=realistic"], robots=m.robots)
+    assert run_cpu_s(base) == pytest.approx(m.cpu_s)
+    assert run_cpu_s(config.load("warehouse", robots=2 * m.robots)) == pytest.approx(2 * m.cpu_s)
+    assert run_cpu_s(config.load("warehouse", robots=m.robots, max_steps=m.steps // 2)) == pytest.approx(
+        m.cpu_s * (m.steps // 2) / m.steps)
+    custom = config.load("small", overrides=["world.name=custom"])
+    assert run_cpu_s(custom) is None
+
+
+def test_dry_run_counts_finished_runs_and_writes_nothing(local):
+    from testbed.experiments.plan import describe
+
+    out, _ = local
+    before = sorted(p.stat().st_mtime_ns for p in out.rglob("*"))
+    text = describe(sw.parse_spec(SPEC), out, workers=2, executor="local")
+    assert text.startswith("sweep tiny: 8 runs on small (4 grid points x 2 seeds)")
+    assert "8 of 8 runs already finished" in text and "run.robots: 1, 2" in text
+    assert sorted(p.stat().st_mtime_ns for p in out.rglob("*")) == before

@@ -1,5 +1,5 @@
 """What a sweep will do before it does it: the number of runs, the grid, and an estimate of
-the CPU time from runs measured on a reference machine (`testbed sweep SPEC --dry-run`)."""
+the CPU time from runs measured on a 2-core container (`testbed sweep SPEC --dry-run`)."""
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -16,14 +16,16 @@ class Measured:
     robots: int
 
 
-# One semantic run per row, seed 0, default config, measured with resource.getrusage around
-# testbed.runner.run_to_dir on a 2-core x86-64 container (the reference machine of the README's
-# timings). Keyed by (world, perception.mode); other team sizes and step limits are scaled.
+# Semantic runs at the world's default team, default config, measured as the process's CPU time
+# (resource.getrusage) around testbed.runner.run_to_dir with plots, imports already warm, one
+# thread, on a 2-core x86-64 container: seed 0 for small and warehouse/realistic; warehouse/ideal
+# the mean of seven seeds (45-52 s each). Keyed by (world, perception.mode); other team sizes
+# and step limits are scaled by run_cpu_s.
 MEASURED: dict[tuple[str, str], Measured] = {
-    ("small", "ideal"): Measured(cpu_s=8.0, steps=32, robots=2),
-    ("small", "realistic"): Measured(cpu_s=15.0, steps=60, robots=2),
-    ("warehouse", "ideal"): Measured(cpu_s=50.0, steps=200, robots=4),
-    ("warehouse", "realistic"): Measured(cpu_s=60.0, steps=200, robots=4),
+    ("small", "ideal"): Measured(cpu_s=4.3, steps=33, robots=2),
+    ("small", "realistic"): Measured(cpu_s=10.3, steps=37, robots=2),
+    ("warehouse", "ideal"): Measured(cpu_s=48.0, steps=213, robots=4),
+    ("warehouse", "realistic"): Measured(cpu_s=132.0, steps=268, robots=4),
 }
 
 
@@ -74,7 +76,7 @@ def describe(spec, out: Path, workers: int | None, executor: str) -> str:
         unknown = len(costs) - len(known)
         lines.append(f"  CPU time, estimated: about {_minutes(total)} for {len(known)} runs"
                      + (f" (+ {unknown} runs of worlds without a measured figure)" if unknown else ""))
-        lines.append("    scaled from single runs measured on a 2-core reference machine by world, perception,")
+        lines.append("    scaled from runs measured on a 2-core x86-64 container by world, perception,")
         lines.append("    team size and step limit; a mission's length varies with seed and mode, so +-50 %")
         parallel = workers or (1 if executor == "local" else None)
         if parallel:
