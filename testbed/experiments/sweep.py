@@ -30,7 +30,6 @@ import os
 import re
 import socket
 import subprocess
-import sys
 import threading
 import traceback
 import contextlib
