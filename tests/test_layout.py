@@ -43,3 +43,30 @@ def test_world_uses_the_configured_solver_iterations():
     finally:
         world.close()
     assert got == 37
+
+
+TEAM_SIZES = {"warehouse": (1, 2, 4, 6, 8, 12), "small": (1, 2, 4, 6, 8)}  # 12 do not fit small's start column
+
+
+@pytest.mark.parametrize("world", sorted(TEAM_SIZES))
+@pytest.mark.parametrize("seed", [0, 1, 5])
+def test_team_size_does_not_move_obstacles_or_targets(world, seed):
+    from testbed.episode import Seeds
+
+    w = config.load(world).world
+    layouts = {n: generate(w, n, Seeds.split(seed, n).world) for n in TEAM_SIZES[world]}
+    first = layouts[TEAM_SIZES[world][0]]
+    for n, L in layouts.items():
+        assert L.targets == first.targets, f"{world} seed {seed}: {n} robots moved the targets"
+        assert L.boxes == first.boxes, f"{world} seed {seed}: {n} robots moved the obstacles"
+        assert len(L.starts) == n
+        for s in L.starts:   # the starts still lie in free space
+            assert all(rect_distance(s.x, s.y, r) >= 0.35 for r in L.footprints)
+
+
+def test_listed_starts_keep_their_area_clear_for_any_team():
+    starts = "world.starts=[{x: 1, y: 4}, {x: 1, y: 5}, {x: 1, y: 6}]"
+    w = config.load("small", overrides=[starts]).world
+    one, three = (generate(w, n, np.random.default_rng(2)) for n in (1, 3))
+    assert one.targets == three.targets and one.boxes == three.boxes
+    assert len(one.starts) == 1 and len(three.starts) == 3

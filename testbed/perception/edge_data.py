@@ -125,7 +125,7 @@ def _render_world(rng, n_views: int, size) -> tuple[list, list]:
     for _ in range(20):
         cfg = _random_world(rng)
         try:
-            layout = layout_mod.generate(cfg, 1, rng)
+            layout = layout_mod.generate(cfg, 1, rng, reserve=1)   # the views the shipped weights learnt from
             break
         except ConfigError:   # a jittered world too cluttered for its targets: draw again
             continue

@@ -9,6 +9,9 @@ import numpy as np
 from testbed.config import Box, ConfigError, Pose2D, WorldConfig
 
 START_SPACING = 0.9
+# The largest team the config allows (run.robots). The start area of a team this size is kept
+# clear of clutter and targets whatever the team, so a seed gives the same task at every size.
+MAX_TEAM = 12
 
 
 @dataclass
@@ -74,20 +77,24 @@ def default_starts(cfg: WorldConfig, n: int) -> list[Pose2D]:
             for i in range(n)]
 
 
-def generate(cfg: WorldConfig, n_robots: int, rng: np.random.Generator) -> Layout:
+def generate(cfg: WorldConfig, n_robots: int, rng: np.random.Generator, reserve: int = MAX_TEAM) -> Layout:
+    """The layout of a seed. The start area of `reserve` robots (default the largest team) is
+    kept free of clutter and targets, so n_robots up to it moves no obstacle and no target."""
     w, h = cfg.size
     boxes = list(cfg.boxes) + _shelves(cfg, rng)
     rects = [box_rect(b) for b in boxes] + [
         (m.x - m.footprint[0] / 2, m.y - m.footprint[1] / 2,
          m.x + m.footprint[0] / 2, m.y + m.footprint[1] / 2) for m in cfg.models]
-    starts = list(cfg.starts[:n_robots]) if cfg.starts else default_starts(cfg, n_robots)
+    reserved = list(cfg.starts) if cfg.starts else default_starts(cfg, max(reserve, n_robots))
+    starts = reserved[:n_robots]
     for s in starts:
         if not (0.3 < s.x < w - 0.3 and 0.3 < s.y < h - 0.3):
             raise ConfigError(f"start pose ({s.x:.2f}, {s.y:.2f}) lies outside the boundary")
         if not _clear(s.x, s.y, rects, 0.35):
             raise ConfigError(f"start pose ({s.x:.2f}, {s.y:.2f}) lies inside an obstacle")
-    # keep the depot and the start area free of random clutter
-    keep_out = [cfg.depot] + [(s.x - 1, s.y - 1, s.x + 1, s.y + 1) for s in starts]
+    # keep the depot and the start area of the largest team free of random clutter: the team
+    # size must not move obstacles or targets
+    keep_out = [cfg.depot] + [(s.x - 1, s.y - 1, s.x + 1, s.y + 1) for s in reserved]
     boxes += _scatter(cfg.pillars, (0.4, 0.4), cfg.wall_height, "pillar", cfg, rng, rects, 1.2, keep_out)
     boxes += _scatter(cfg.pallets, (1.2, 1.0), 0.3, "pallet", cfg, rng, rects, 1.2, keep_out)
 
