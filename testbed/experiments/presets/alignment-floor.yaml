@@ -4,6 +4,7 @@
 # and this one's is all that better cooperative localization could still win at 2x noise
 # (docs/decisions/0007-alignment-shrink.md).
 name: alignment-floor
+description: The alignment preset with odometry and gyro noise at zero, the floor that better localization could reach
 world: warehouse
 base: {mode: semantic, run.robots: 4, noise.scale: 2.0, run.max_steps: 300,
        noise.alpha: [0, 0, 0, 0], noise.wheel_radius_std: 0, noise.track_std: 0,

@@ -6,6 +6,7 @@
 # Any change moves every run (who goes where follows what each robot believes), so five
 # seeds barely separate 10 % effects: add `--seeds 10` or more (docs/benchmarks.md).
 name: alignment
+description: Cross-robot frame alignment on vs off, semantic mode at twice nominal noise, 4 robots
 world: warehouse
 base: {mode: semantic, run.robots: 4, noise.scale: 2.0, run.max_steps: 300}
 grid:
