@@ -122,7 +122,7 @@ def config_cmd(prefix, world):
     from testbed import config as config_mod
     from testbed.config_index import matching
 
-    found = matching(prefix)
+    found = matching(config_mod.Config, prefix)
     if not found:
         near = config_mod.suggest(prefix.strip(".").split("."))
         raise UserError(f"no config key at or below '{prefix}'" + (f" (did you mean {near}?)" if near else ""))

@@ -275,7 +275,7 @@ def suggest(keys: list[str]) -> str | None:
     from testbed.config_index import keys as all_keys
 
     leaves: dict[str, list[str]] = {}
-    for key in all_keys():
+    for key in all_keys(Config):
         leaves.setdefault(key.path.rsplit(".", 1)[-1], []).append(key.path)
     model: Any = Config
     for i, k in enumerate(keys):

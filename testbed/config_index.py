@@ -54,11 +54,8 @@ def section_of(field: FieldInfo):
     return ann if isinstance(ann, type) and issubclass(ann, Section) else None
 
 
-def keys(model: type[Section] | None = None, prefix: str = "") -> list[Key]:
-    """Every leaf key below model (default: the whole Config), in declaration order."""
-    if model is None:
-        from testbed.config import Config
-        model = Config
+def keys(model: type[Section], prefix: str = "") -> list[Key]:
+    """Every leaf key below model (testbed.config.Config: the whole tree), in declaration order."""
     out = []
     for name, field in model.model_fields.items():
         path = f"{prefix}{name}"
@@ -70,7 +67,7 @@ def keys(model: type[Section] | None = None, prefix: str = "") -> list[Key]:
     return out
 
 
-def matching(prefix: str) -> list[Key]:
-    """The keys at or below a dotted prefix (noise, noise.scale); [] when it names nothing."""
+def matching(model: type[Section], prefix: str) -> list[Key]:
+    """The keys of model at or below a dotted prefix (noise, noise.scale); [] when it names nothing."""
     prefix = prefix.strip(".")
-    return [k for k in keys() if not prefix or k.path == prefix or k.path.startswith(prefix + ".")]
+    return [k for k in keys(model) if not prefix or k.path == prefix or k.path.startswith(prefix + ".")]
