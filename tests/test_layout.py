@@ -70,3 +70,20 @@ def test_listed_starts_keep_their_area_clear_for_any_team():
     one, three = (generate(w, n, np.random.default_rng(2)) for n in (1, 3))
     assert one.targets == three.targets and one.boxes == three.boxes
     assert len(one.starts) == 1 and len(three.starts) == 3
+
+
+def test_run_folders_of_4_and_12_robots_hold_the_same_world(tmp_path):
+    """What a user compares: the layout.json of two warehouse runs of one seed, 4 and 12 robots."""
+    import json
+
+    from testbed.cli.main import main
+
+    worlds = {}
+    for n in (4, 12):
+        out = tmp_path / f"r{n}"
+        main(["run", "warehouse", "--robots", str(n), "--seed", "3", "--steps", "1", "--mode", "none",
+              "--perception", "ideal", "--no-plot", "--out", str(out)])
+        worlds[n] = json.loads((out / "layout.json").read_text())
+    assert len(worlds[12]["starts"]) == 12 and len(worlds[4]["starts"]) == 4
+    for key in ("boxes", "footprints", "targets", "models", "depot", "size"):
+        assert worlds[4][key] == worlds[12][key], key
