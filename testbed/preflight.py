@@ -99,6 +99,11 @@ def check_run(cfg: Config, out: str | Path) -> None:
     """Everything a run checks before it writes config.yaml into out."""
     check_world(cfg)
     check_out_dir(out)
+    if cfg.channel.backend == "ns3":
+        from testbed.comms.ns3_channel import PIP_HINT, available
+
+        if not available():
+            raise ConfigError(f"channel.backend=ns3 needs ns-3's Python bindings: {PIP_HINT}")
     if cfg.perception.edge_precision == "bfloat16":
         from testbed.perception.pidinet import require_bfloat16
 

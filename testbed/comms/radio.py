@@ -23,10 +23,18 @@ class Radio:
         self.key = cc.hmac_key.encode() if cc.hmac_key else None
         self.hmac_bytes = cc.hmac_bytes
         self.compress = cc.compress and not fifo   # raw frames go as they are
-        self.scheduler = Scheduler.from_config(cfg.channel, n_robots, "fifo" if fifo else "priority")
         f = cfg.faults
         blackouts = [(f.blackout_start, f.blackout_end)] if f.blackout_start >= 0 else []
-        self.channel = Channel(cfg.channel, n_robots, rng, cfg.rates.step_s, blackouts=blackouts)
+        if cfg.channel.backend == "ns3":      # ns-3's MAC shares the air (comms/ns3_channel.py)
+            from testbed.comms.ns3_channel import Ns3Channel, scheduler_config
+
+            sched_cfg = scheduler_config(cfg.channel, cfg.rates.step_s)
+            self.channel = Ns3Channel(cfg.channel, n_robots, rng, cfg.rates.step_s, blackouts=blackouts)
+        else:
+            sched_cfg = cfg.channel
+            self.channel = Channel(cfg.channel, n_robots, rng, cfg.rates.step_s, blackouts=blackouts)
+        self.scheduler = Scheduler.from_config(sched_cfg, n_robots, "fifo" if fifo else "priority")
+        self._on_air = []                # (posted, record) whose fate is not logged yet
         self.inboxes = [Inbox.from_config(cc) for _ in range(n_robots)]
         self.seq = [0] * n_robots
         self.bits_sent = 0               # bits that crossed the channel
@@ -52,19 +60,32 @@ class Radio:
             self.log.drop(step, robot, posted, why)
         self._seen_drops = sched.drops
         for (robot, packet), posted in zip(sched.schedule(step), sched.sent_tags):
-            self.log.sent(posted, self.channel.send(step, robot, packet, positions))
+            self._on_air.append((posted, self.channel.send(step, robot, packet, positions)))
             self.bits_sent += 8 * len(packet)
+        arrived = self.channel.deliver(step)
+        self._log_settled()
         self.log.end_step()
         self.now = step + 1
         for robot, posted in sched.completed:
             for k, v in posted.sections.items():
                 self.bits_by_kind[k] += v
         out = []
-        for receiver, sender, data in self.channel.deliver(step):
+        for receiver, sender, data in arrived:
             msg = self.inboxes[receiver].receive(step, data)
             if msg is not None:
                 out.append((receiver, sender, msg))
         return out
+
+    def _log_settled(self) -> None:
+        """Log the packets whose fate is known: all of them on the built-in channel, on ns-3
+        those it has played out (a record's `settled`)."""
+        still = []
+        for posted, rec in self._on_air:
+            if getattr(rec, "settled", True):
+                self.log.sent(posted, rec)
+            else:
+                still.append((posted, rec))
+        self._on_air = still
 
     def completed_tags(self) -> list[tuple[int, object]]:
         return [(r, posted.tag) for r, posted in self.scheduler.completed]

@@ -1,9 +1,18 @@
 """Configuration of the radio channel and of what the robots send."""
 from typing import Literal
 
-from pydantic import Field
+from pydantic import Field, model_validator
 
 from testbed.settings_base import Section
+
+
+NS3_RATES = ("DsssRate1Mbps", "DsssRate2Mbps", "DsssRate5_5Mbps", "DsssRate11Mbps",
+             "ErpOfdmRate6Mbps", "ErpOfdmRate12Mbps", "ErpOfdmRate24Mbps", "ErpOfdmRate54Mbps",
+             "OfdmRate6Mbps", "OfdmRate12Mbps", "OfdmRate24Mbps", "OfdmRate54Mbps")
+NS3_FAMILIES = {"802.11b": ("Dsss",), "802.11g": ("Dsss", "ErpOfdm"), "802.11a": ("Ofdm",)}
+NS3_MTU_DEFAULT = 384
+NS3_MTU_WHY = ("largest UDP payload per 802.11 frame [bytes], bigger packets are fragmented; at 384 the "
+               "per-frame overhead lets 802.11b at 1 Mbit/s carry 4 raw streams (99 % delivered) but not 6 (89 %)")
 
 
 class ChannelConfig(Section):
@@ -28,6 +37,29 @@ class ChannelConfig(Section):
     mtu_bytes: int = Field(0, ge=0, description="largest packet; bigger ones are fragmented; 0 = bmax_bits / 8")
     # a radio's transmit buffer: 1 Mbit holds about seven raw frames
     queue_bits: int = Field(1_000_000, ge=0, description="per-robot send queue bound; 0 = unbounded")
+    backend: Literal["builtin", "ns3"] = Field(
+        "builtin", description="builtin: the B_max model above; ns3: ns-3's 802.11 stack (pip install 'testbed[ns3]')")
+    # ns-3 backend (docs/ns3.md): 802.11b at 1 Mbit/s DSSS carries about 0.9 Mbit/s of 1472-byte
+    # broadcast frames (6 raw streams, 820 kbit/s, still fit: 98 % delivered); ns3_mtu_bytes sets
+    # the per-frame overhead that puts the capacity between 4 raw streams (546 kbit/s) and 6
+    ns3_standard: Literal["802.11b", "802.11g", "802.11a"] = Field("802.11b", description="PHY standard")
+    ns3_rate: Literal[NS3_RATES] = Field(
+        "DsssRate1Mbps", description="ns-3 WifiMode of every frame (broadcast, fixed rate): 1 Mbit/s puts the paper's raw streams at saturation")
+    ns3_tx_dbm: float = Field(16.0, ge=-30, le=40, description="transmit power [dBm]; 16 (40 mW) is a common 2.4 GHz card's")
+    ns3_propagation: Literal["log-distance", "friis"] = Field("log-distance", description="ns-3 propagation loss model")
+    ns3_pathloss_exponent: float = Field(3.0, gt=0, le=10, description="log-distance exponent; 3 for an indoor space with obstacles")
+    ns3_pl0_db: float = Field(40.05, ge=0, description="log-distance loss at 1 m [dB]; 40.05 is free space at 2.4 GHz")
+    ns3_mtu_bytes: int = Field(NS3_MTU_DEFAULT, ge=64, le=2260, description=NS3_MTU_WHY)
+    ns3_queue_delay_s: float = Field(
+        1.0, gt=0, description="ns-3 MAC queue MaxDelay [s]: older frames are dropped; 1 s lets a step's burst drain over the whole default step (ns-3's own default is 0.5)")
+
+    @model_validator(mode="after")
+    def _ns3_rate_fits_standard(self):
+        family = self.ns3_rate.split("Rate")[0]
+        if family not in NS3_FAMILIES[self.ns3_standard]:
+            raise ValueError(f"ns3_rate {self.ns3_rate} is not a {self.ns3_standard} rate "
+                             f"(use a {' or '.join(NS3_FAMILIES[self.ns3_standard])}Rate... mode)")
+        return self
 
 
 class CommsConfig(Section):
