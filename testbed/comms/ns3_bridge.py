@@ -35,6 +35,9 @@ class Bridge
 {
   public:
     std::vector<Event> events;
+    // ns-3's own per-node counts, from the MAC's MacTx / MacRx traces (independent of the
+    // socket and PHY traces above): frames handed to the MAC, frames and bytes it passed up
+    std::vector<uint64_t> macTx, macRxFrames, macRxBytes;
 
     void Build(uint32_t n,
                const std::string& standard,
@@ -100,6 +103,9 @@ class Bridge
         stream += channel.AssignStreams(ch, stream);
         stack.AssignStreams(m_nodes, stream);
 
+        macTx.assign(n, 0);
+        macRxFrames.assign(n, 0);
+        macRxBytes.assign(n, 0);
         for (uint32_t i = 0; i < n; ++i)
         {
             Hook(i, DynamicCast<WifiNetDevice>(m_devices.Get(i)));
@@ -177,6 +183,19 @@ class Bridge
         phy->TraceConnectWithoutContext("PhyRxDrop", MakeBoundCallback(&Bridge::OnRxDrop, this, i));
         phy->GetState()->TraceConnectWithoutContext("RxError", MakeBoundCallback(&Bridge::OnRxError, this, i));
         dev->GetMac()->TraceConnectWithoutContext("DroppedMpdu", MakeBoundCallback(&Bridge::OnMacDrop, this, i));
+        dev->GetMac()->TraceConnectWithoutContext("MacTx", MakeBoundCallback(&Bridge::OnMacTx, this, i));
+        dev->GetMac()->TraceConnectWithoutContext("MacRx", MakeBoundCallback(&Bridge::OnMacRx, this, i));
+    }
+
+    static void OnMacTx(Bridge* b, uint32_t i, Ptr<const Packet> p)
+    {
+        b->macTx[i] += 1;
+    }
+
+    static void OnMacRx(Bridge* b, uint32_t i, Ptr<const Packet> p)
+    {
+        b->macRxFrames[i] += 1;
+        b->macRxBytes[i] += p->GetSize();
     }
 
     static void OnTxEnd(Bridge* b, uint32_t i, Ptr<const Packet> p)

@@ -1,0 +1,122 @@
+"""channel.backend=ns3: episodes run on ns-3's 802.11, every packet's fate is ns-3's, the same
+seed gives the same metrics, and a saturated 6-node channel agrees with ns-3's own counters."""
+from collections import Counter
+
+import numpy as np
+import pyarrow.parquet as pq
+import pytest
+
+from testbed import config, preflight
+from testbed.comms import ns3_channel
+from testbed.comms.codec import encode
+from testbed.comms.messages import Claim, EdgeMask, Header, Heartbeat, SemanticUpdate, StatusChange
+from testbed.comms.ns3_channel import access_category, available, scheduler_config
+from testbed.comms.settings import ChannelConfig
+from testbed.errors import ConfigError
+from testbed.runner import run_to_dir
+from testbed.types import Status
+
+needs_ns3 = pytest.mark.skipif(not available(), reason="ns-3's Python bindings are not installed "
+                                                       "(pip install 'testbed[ns3]')")
+NS3_OUTCOME = ("delivered", "lost:phy-", "lost:mac-", "lost:blackout")
+RAW_FRAME = 17075          # bytes of one raw RGB-D frame, the paper's 136.6 kbit stream
+UDP_IP_LLC = 8 + 20 + 8    # what MacRx counts on top of a datagram's payload
+
+
+def strip_wall(m):
+    return {k: v for k, v in m.items() if k != "wall_s"}
+
+
+def test_message_classes_map_to_edca_access_categories():
+    h = Header(0, 1, 0.0)
+    assert access_category(encode(Claim(h, 5, 0, 0.0, 1.0))) == "AC_VO"
+    assert access_category(encode(StatusChange(h, 5, Status.CARRIED, 0, 0.0, 1, 2, 0))) == "AC_VO"
+    assert access_category(encode(SemanticUpdate(h))) == "AC_VI"           # objects (poses) only
+    mask = EdgeMask(np.ones((8, 8), bool), 0.1)
+    assert access_category(encode(SemanticUpdate(h, edges=mask))) == "AC_BE"
+    assert access_category(encode(Heartbeat(h))) == "AC_BK"
+
+
+def test_scheduler_budget_is_the_phy_rate_and_packets_fit_a_frame():
+    cfg = scheduler_config(ChannelConfig(backend="ns3"), step_s=0.5)
+    assert cfg.bmax_bits == 500_000 and cfg.mtu_bytes == ChannelConfig().ns3_mtu_bytes
+    assert scheduler_config(ChannelConfig(backend="ns3", mtu_bytes=100), 1.0).mtu_bytes == 100
+
+
+def test_rate_must_belong_to_the_standard():
+    with pytest.raises(ValueError, match="not a 802.11b rate"):
+        ChannelConfig(ns3_standard="802.11b", ns3_rate="OfdmRate6Mbps")
+
+
+def test_ns3_backend_without_ns3_fails_before_writing(monkeypatch, tmp_path):
+    monkeypatch.setattr(ns3_channel, "available", lambda: False)
+    cfg = config.load("small", overrides=["perception.mode=ideal", "channel.backend=ns3"], mode="raw")
+    with pytest.raises(ConfigError, match=r"pip install 'testbed\[ns3\]'"):
+        preflight.check_run(cfg, tmp_path / "out")
+    assert not (tmp_path / "out").exists()
+
+
+def saturate(n_nodes, steps=5, seed=0):
+    """n static nodes 3 m apart, each sending one raw frame a step in ns3_mtu_bytes datagrams."""
+    cfg = ChannelConfig(backend="ns3")
+    ch = ns3_channel.Ns3Channel(cfg, n_nodes, np.random.default_rng(seed), 1.0)
+    pos = np.array([[3.0 * i, 0.0] for i in range(n_nodes)])
+    frames = -(-RAW_FRAME // cfg.ns3_mtu_bytes)
+    recs, got = [], []
+    for step in range(1, steps + 1):
+        for r in range(n_nodes):
+            for k in range(frames):
+                packet = bytes([3, 5, 0]) + bytes([r, k % 256, step]) + bytes(cfg.ns3_mtu_bytes - 6)
+                recs.append((ch.send(step, r, packet, pos), packet))
+        got += ch.deliver(step)
+    got += ch.deliver(steps + 2)                         # let the last frames settle
+    return ch, recs, got
+
+
+@needs_ns3
+def test_saturated_channel_matches_ns3_counters():
+    ch, recs, got = saturate(6)
+    n = 6
+    assert all(rec.settled for rec, _ in recs) and ch.pending() == 0
+    outcomes = Counter(o for rec, _ in recs for o in rec.outcome.values())
+    assert all(o.startswith(NS3_OUTCOME) for o in outcomes)
+    b = ch.bridge
+    # every packet went to the MAC; each receiver got what ns-3's MAC passed up, no more
+    assert sum(int(x) for x in b.macTx) == len(recs)
+    for r in range(n):
+        mine = [len(p) for rec, p in recs if rec.outcome.get(r) == "delivered"]
+        arrived = [len(d) for rcv, _, d in got if rcv == r]
+        assert len(mine) == len(arrived) == int(b.macRxFrames[r])
+        assert sum(arrived) + UDP_IP_LLC * len(arrived) == int(b.macRxBytes[r])   # per-node throughput
+    fraction = outcomes["delivered"] / sum(outcomes.values())
+    assert fraction == pytest.approx(sum(int(x) for x in b.macRxFrames) / ((n - 1) * len(recs)))
+    # what arrived is exactly what was sent, by whom
+    sent = {(rec.sender, p) for rec, p in recs}
+    assert all((s, d) in sent for _, s, d in got)
+    assert fraction < 0.95                    # 6 raw streams do not fit the default channel
+    assert any(o.startswith("lost:phy-") for o in outcomes)
+
+
+@needs_ns3
+def test_four_raw_streams_fit_and_same_seed_same_fates():
+    _, a, _ = saturate(4, steps=3)
+    _, b, _ = saturate(4, steps=3)
+    fates = [rec.outcome for rec, _ in a]
+    assert fates == [rec.outcome for rec, _ in b]
+    delivered = sum(o == "delivered" for f in fates for o in f.values())
+    assert delivered / sum(len(f) for f in fates) > 0.97
+
+
+@needs_ns3
+@pytest.mark.parametrize("mode", ["raw", "semantic"])
+def test_episode_on_ns3_logs_ns3_fates(tmp_path, mode):
+    cfg = config.load("small", overrides=["perception.mode=ideal", "run.max_steps=20", "channel.backend=ns3"],
+                      mode=mode, robots=3)
+    m = run_to_dir(cfg, tmp_path / "a", plot=False)
+    rows = pq.read_table(tmp_path / "a" / "packets.parquet").to_pydict()
+    sent = [o for o, r in zip(rows["outcome"], rows["receiver"]) if r >= 0]
+    assert sent and all(o.startswith(NS3_OUTCOME) for o in sent)
+    assert "delivered" in sent
+    assert set(rows["kind"]) >= ({"raw"} if mode == "raw" else {"semantic"})
+    if mode == "raw":                         # same seed, same metrics (ns-3 seeded from the run)
+        assert strip_wall(run_to_dir(cfg, tmp_path / "b", plot=False)) == strip_wall(m)
