@@ -120,3 +120,11 @@ def test_episode_on_ns3_logs_ns3_fates(tmp_path, mode):
     assert set(rows["kind"]) >= ({"raw"} if mode == "raw" else {"semantic"})
     if mode == "raw":                         # same seed, same metrics (ns-3 seeded from the run)
         assert strip_wall(run_to_dir(cfg, tmp_path / "b", plot=False)) == strip_wall(m)
+
+
+@needs_ns3
+def test_a_newer_channel_ends_the_older_one():
+    old = ns3_channel.Ns3Channel(ChannelConfig(backend="ns3"), 2, np.random.default_rng(0), 1.0)
+    ns3_channel.Ns3Channel(ChannelConfig(backend="ns3"), 2, np.random.default_rng(0), 1.0)
+    with pytest.raises(RuntimeError, match="ended by a newer one"):
+        old.deliver(1)

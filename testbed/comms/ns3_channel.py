@@ -108,6 +108,7 @@ def _quiet():
 
 
 _GBL = None
+_LIVE = [0]      # the number of the team whose simulation is live (one per process)
 
 
 def load():
@@ -151,6 +152,8 @@ class Ns3Channel:
         self._placed_step = None
         self._ready: list[tuple[int, int, bytes]] = []
         gbl.tb.Reset()                                  # the previous team's simulation ends
+        _LIVE[0] += 1
+        self._team = _LIVE[0]
         self.bridge = gbl.tb.Bridge()
         self.bridge.Build(n_robots, cfg.ns3_standard, cfg.ns3_rate, cfg.ns3_tx_dbm, cfg.ns3_propagation,
                           cfg.ns3_pathloss_exponent, cfg.ns3_pl0_db, cfg.ns3_queue_delay_s, self.seed, 1)
@@ -215,6 +218,8 @@ class Ns3Channel:
 
     def _run_to(self, step: int) -> None:
         """Advance ns-3 to the end of `step` (no-op if it is there) and read what happened."""
+        if self._team != _LIVE[0]:
+            raise RuntimeError("this ns-3 channel was ended by a newer one (one simulation per process)")
         t = step * self.step_ns
         if self.bridge.Now() < t:
             self.bridge.RunUntil(t)
