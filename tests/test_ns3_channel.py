@@ -11,6 +11,7 @@ from testbed.comms import ns3_channel
 from testbed.comms.codec import encode
 from testbed.comms.messages import Claim, EdgeMask, Header, Heartbeat, SemanticUpdate, StatusChange
 from testbed.comms.ns3_channel import access_category, available, scheduler_config
+from testbed.comms.ns3_saturation import saturate
 from testbed.comms.settings import ChannelConfig
 from testbed.errors import ConfigError
 from testbed.runner import run_to_dir
@@ -19,7 +20,6 @@ from testbed.types import Status
 needs_ns3 = pytest.mark.skipif(not available(), reason="ns-3's Python bindings are not installed "
                                                        "(pip install 'testbed[ns3]')")
 NS3_OUTCOME = ("delivered", "lost:phy-", "lost:mac-", "lost:blackout")
-RAW_FRAME = 17075          # bytes of one raw RGB-D frame, the paper's 136.6 kbit stream
 UDP_IP_LLC = 8 + 20 + 8    # what MacRx counts on top of a datagram's payload
 
 
@@ -54,23 +54,6 @@ def test_ns3_backend_without_ns3_fails_before_writing(monkeypatch, tmp_path):
     with pytest.raises(ConfigError, match=r"pip install 'testbed\[ns3\]'"):
         preflight.check_run(cfg, tmp_path / "out")
     assert not (tmp_path / "out").exists()
-
-
-def saturate(n_nodes, steps=5, seed=0):
-    """n static nodes 3 m apart, each sending one raw frame a step in ns3_mtu_bytes datagrams."""
-    cfg = ChannelConfig(backend="ns3")
-    ch = ns3_channel.Ns3Channel(cfg, n_nodes, np.random.default_rng(seed), 1.0)
-    pos = np.array([[3.0 * i, 0.0] for i in range(n_nodes)])
-    frames = -(-RAW_FRAME // cfg.ns3_mtu_bytes)
-    recs, got = [], []
-    for step in range(1, steps + 1):
-        for r in range(n_nodes):
-            for k in range(frames):
-                packet = bytes([3, 5, 0]) + bytes([r, k % 256, step]) + bytes(cfg.ns3_mtu_bytes - 6)
-                recs.append((ch.send(step, r, packet, pos), packet))
-        got += ch.deliver(step)
-    got += ch.deliver(steps + 2)                         # let the last frames settle
-    return ch, recs, got
 
 
 @needs_ns3

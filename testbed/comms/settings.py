@@ -12,7 +12,7 @@ NS3_RATES = ("DsssRate1Mbps", "DsssRate2Mbps", "DsssRate5_5Mbps", "DsssRate11Mbp
 NS3_FAMILIES = {"802.11b": ("Dsss",), "802.11g": ("Dsss", "ErpOfdm"), "802.11a": ("Ofdm",)}
 NS3_MTU_DEFAULT = 384
 NS3_MTU_WHY = ("largest UDP payload per 802.11 frame [bytes], bigger packets are fragmented; at 384 the "
-               "per-frame overhead lets 802.11b at 1 Mbit/s carry 4 raw streams (99 % delivered) but not 6 (89 %)")
+               "per-frame overhead lets 802.11b at 1 Mbit/s carry 4 raw streams (99 % delivered) but not 6 (91 %)")
 
 
 class ChannelConfig(Section):
