@@ -11,7 +11,7 @@ from testbed.comms import ns3_channel
 from testbed.comms.codec import encode
 from testbed.comms.messages import Claim, EdgeMask, Header, Heartbeat, SemanticUpdate, StatusChange
 from testbed.comms.ns3_channel import access_category, available, scheduler_config
-from testbed.comms.ns3_saturation import saturate
+from testbed.benchmarks.ns3_saturation import saturate
 from testbed.comms.settings import ChannelConfig
 from testbed.errors import ConfigError
 from testbed.runner import run_to_dir

@@ -1,7 +1,7 @@
 """How much of the paper's raw traffic ns-3's default channel carries: n static nodes 3 m apart,
 each sending one raw RGB-D frame (136.6 kbit) a step, cut into ns3_mtu_bytes datagrams.
 
-    python -m testbed.comms.ns3_saturation [MTU ...]     # a table per MTU, 4 and 6 nodes
+    python -m testbed.benchmarks.ns3_saturation [MTU ...]     # a table per MTU, 4 and 6 nodes
 """
 from __future__ import annotations
 
