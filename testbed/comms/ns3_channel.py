@@ -172,9 +172,10 @@ class Ns3Channel:
         """Queue a packet for the sender's socket this step; deliver hands it over and fills
         in its outcomes. positions: the robots' true positions (nodes stay where they were
         without)."""
-        self._run_to(step - 1)
-        if positions is not None and self._placed_step != step:
-            self.place(positions)
+        if self._placed_step != step:          # the step's first packet
+            self._run_to(step - 1)
+            if positions is not None:
+                self.place(positions)
             self._placed_step = step
         rec = Ns3Record(self.sent, step, sender, packet_kind(packet), 8 * len(packet), -1,
                         fragment=len(packet) > 1 and packet[1] == TYPE_FRAGMENT)
