@@ -111,3 +111,16 @@ def test_a_newer_channel_ends_the_older_one():
     ns3_channel.Ns3Channel(ChannelConfig(backend="ns3"), 2, np.random.default_rng(0), 1.0)
     with pytest.raises(RuntimeError, match="ended by a newer one"):
         old.deliver(1)
+
+
+@needs_ns3
+def test_priorities_reach_their_edca_queues():
+    ch = ns3_channel.Ns3Channel(ChannelConfig(backend="ns3"), 2, np.random.default_rng(0), 1.0)
+    h = Header(0, 1, 0.0)
+    for packet in (encode(Claim(h, 5, 0, 0.0, 1.0)), encode(Heartbeat(h))):
+        for _ in range(3):
+            ch.bridge.Send(0, packet, ns3_channel.USER_PRIORITY[access_category(packet)], 0)
+    ch.bridge.RunUntil(1000)                  # handed over, at most one frame on the air yet
+    queued = {ac: ch.queued_frames(0, ac) for ac in ns3_channel.AC_INDEX}
+    assert queued["AC_VI"] == queued["AC_BE"] == 0
+    assert queued["AC_VO"] >= 2 and queued["AC_BK"] >= 2

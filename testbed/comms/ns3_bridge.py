@@ -166,7 +166,9 @@ class Bridge
 
     void DoSend(uint32_t i, Ptr<Packet> p, uint8_t prio)
     {
-        m_sockets[i]->SetPriority(prio);
+        // WifiNetDevice picks the access category from the IP DS field (user priority = its
+        // three top bits), replacing any socket priority tag: so the priority goes as TOS
+        m_sockets[i]->SetIpTos(prio << 5);
         m_sockets[i]->Send(p);
     }
 
