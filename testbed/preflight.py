@@ -112,6 +112,11 @@ def check_run(cfg: Config, out: str | Path) -> None:
     check_world(cfg)
     check_out_dir(out)
     check_team_key(cfg)
+    if cfg.channel.backend == "ns3":
+        from testbed.comms.ns3_channel import PIP_HINT, available
+
+        if not available():
+            raise ConfigError(f"channel.backend=ns3 needs ns-3's Python bindings: {PIP_HINT}")
     if cfg.perception.edge_precision == "bfloat16":
         from testbed.perception.pidinet import require_bfloat16
 
