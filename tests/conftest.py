@@ -8,6 +8,13 @@ import pytest
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 REPO = Path(__file__).resolve().parents[1]
+# metrics.json keys that say when, where and how fast a run ran, not what it computed
+CLOCK_KEYS = ("wall_s", "profile", "provenance")
+
+
+def what_it_computed(metrics: dict) -> dict:
+    """A run's metrics without CLOCK_KEYS: equal for two runs of one seed and config."""
+    return {k: v for k, v in metrics.items() if k not in CLOCK_KEYS}
 SHARED = REPO.parent / "shared"
 
 

@@ -6,10 +6,8 @@ import pytest
 
 from testbed import config
 from testbed.runner import run_to_dir
+from conftest import what_it_computed
 
-
-def strip_wall(m):
-    return {k: v for k, v in m.items() if k not in ("wall_s", "provenance")}
 
 
 def test_small_oracle_completes_and_writes_outputs(tmp_path):
@@ -32,7 +30,7 @@ def test_same_seed_same_metrics(tmp_path):
     cfg = config.load("small", overrides=["perception.mode=ideal", "run.max_steps=60"], mode="none", seed=3)
     a = run_to_dir(cfg, tmp_path / "a", plot=False)
     b = run_to_dir(cfg, tmp_path / "b", plot=False)
-    assert strip_wall(a) == strip_wall(b)
+    assert what_it_computed(a) == what_it_computed(b)
 
 
 def test_interrupted_run_leaves_no_metrics(tmp_path, monkeypatch):

@@ -7,6 +7,7 @@ from pathlib import Path
 
 import pytest
 
+from conftest import what_it_computed
 from testbed import config
 from testbed.runner import run_to_dir
 
@@ -19,7 +20,6 @@ CASES = {
     "warehouse_raw_ideal_r6_s0_80.json": ("warehouse", "raw", "ideal", 6, 0, 80),
 }
 SLOW = {"warehouse_semantic_realistic_r4_s0_80.json", "warehouse_raw_ideal_r6_s0_80.json"}
-CLOCK_KEYS = ("wall_s", "profile", "provenance")   # when, where and how fast it ran, not what it computed
 
 
 def episode_metrics(case: str, out: Path) -> dict:
@@ -28,9 +28,7 @@ def episode_metrics(case: str, out: Path) -> dict:
                       seed=seed, max_steps=steps)
     m = run_to_dir(cfg, out, plot=False)
     assert {"testbed_version", "git_commit", "git_dirty", "date_utc", "python", "packages", "cpu"} <= set(m["provenance"])
-    for k in CLOCK_KEYS:
-        m.pop(k, None)
-    return json.loads(json.dumps(m, sort_keys=True))   # tuples as lists, as the file has them
+    return json.loads(json.dumps(what_it_computed(m), sort_keys=True))   # tuples as lists, as the file has them
 
 
 @pytest.mark.parametrize("case", [pytest.param(c, marks=[pytest.mark.slow] if c in SLOW else [])

@@ -16,15 +16,13 @@ from testbed.comms.settings import ChannelConfig
 from testbed.errors import ConfigError
 from testbed.runner import run_to_dir
 from testbed.types import Status
+from conftest import what_it_computed
 
 needs_ns3 = pytest.mark.skipif(not available(), reason="ns-3's Python bindings are not installed "
                                                        "(pip install 'testbed[ns3]')")
 NS3_OUTCOME = ("delivered", "lost:phy-", "lost:mac-", "lost:blackout")
 UDP_IP_LLC = 8 + 20 + 8    # what MacRx counts on top of a datagram's payload
 
-
-def strip_wall(m):
-    return {k: v for k, v in m.items() if k != "wall_s"}
 
 
 def test_message_classes_map_to_edca_access_categories():
@@ -102,7 +100,7 @@ def test_episode_on_ns3_logs_ns3_fates(tmp_path, mode):
     assert "delivered" in sent
     assert set(rows["kind"]) >= ({"raw"} if mode == "raw" else {"semantic"})
     if mode == "raw":                         # same seed, same metrics (ns-3 seeded from the run)
-        assert strip_wall(run_to_dir(cfg, tmp_path / "b", plot=False)) == strip_wall(m)
+        assert what_it_computed(run_to_dir(cfg, tmp_path / "b", plot=False)) == what_it_computed(m)
 
 
 @needs_ns3

@@ -12,6 +12,8 @@ import numpy as np
 import pyarrow.parquet as pq
 import pytest
 
+from conftest import what_it_computed
+
 needs_rerun = pytest.mark.skipif(importlib.util.find_spec("rerun") is None,
                                  reason="the Rerun SDK (pip install '.[viz]') is not installed")
 
@@ -97,9 +99,7 @@ def test_recording_changes_no_metric(recorded, tmp_path):
     cfg = resolve("small", "semantic", 2, None, STEPS, "ideal", (), ())
     plain = run_to_dir(cfg, tmp_path / "plain", plot=False)
     live = json.loads((recorded / "metrics.json").read_text())
-    for m in (plain, live):
-        m.pop("wall_s"), m.pop("provenance")   # when and where it ran
-    assert json.loads(json.dumps(plain)) == live
+    assert what_it_computed(json.loads(json.dumps(plain))) == what_it_computed(live)
     assert not (tmp_path / "plain" / "episode.rrd").exists() and (tmp_path / "plain" / "layout.json").exists()
 
 

@@ -7,6 +7,7 @@ import zlib
 import numpy as np
 import pytest
 
+from conftest import what_it_computed
 from testbed import config
 from testbed.comms import codec
 from testbed.comms.codec import CodecError, decode, encode
@@ -195,8 +196,7 @@ def test_the_key_changes_no_metric_and_reaches_no_output_file(tmp_path, monkeypa
     with_env = run_to_dir(cfg, tmp_path / "env", plot=False)
     monkeypatch.delenv(KEY_ENV)
     per_run = run_to_dir(cfg, tmp_path / "random", plot=False)   # a fresh random key
-    for m in (with_env, per_run):
-        m.pop("wall_s"), m.pop("provenance")   # when and where it ran
+    with_env, per_run = what_it_computed(with_env), what_it_computed(per_run)
     assert with_env == per_run and with_env["comm_bits"] > 0
     for f in (tmp_path / "env").rglob("*"):
         if f.is_file():
