@@ -165,6 +165,15 @@ class RobotSpec(Section):
     reach_m: float = Field(0.7, gt=0, description="pickup distance")
     base_z: float = Field(0.0, description="spawn height of the base origin")
     scale: float = Field(1.0, gt=0)
+    base_yaw_offset: float = Field(
+        0.0, ge=-math.pi, le=math.pi, description="direction the robot drives, as an angle in its base "
+        "frame [rad]: 0 is the base's +x (the diffbot, Husky), -1.5708 its -y (pybullet_data's r2d2)")
+    left_sign: Literal[1, -1] = Field(1, description="+1 where a positive joint velocity rolls the left "
+                                      "wheels forward, -1 where their joint axis points the other way")
+    right_sign: Literal[1, -1] = Field(1, description="as left_sign, for the right wheels")
+    calibrate: bool = Field(True, description="drive the robot briefly in a private simulation at start "
+                            "and refuse one that does not go forward or turns the wrong way (costs "
+                            "about 0.1 s once per process)")
 
 
 class RunConfig(Section):

@@ -62,6 +62,10 @@ def check_robot_urdf(cfg: Config) -> None:
     missing = [j for j in spec.left_wheels + spec.right_wheels if j not in joints]
     if missing:
         raise ConfigError(f"robot URDF {spec.urdf} has no joint named {missing[0]}")
+    if spec.calibrate:   # a short drive in a private client; the episode reuses its result
+        from testbed.robot.diffdrive import check_spec
+
+        check_spec(spec, 1.0 / cfg.rates.physics_hz, cfg.rates.physics_solver_iterations)
 
 
 def _existing_ancestor(path: Path) -> Path:

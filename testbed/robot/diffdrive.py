@@ -1,5 +1,9 @@
 """A differential-drive (or skid-steer) robot in PyBullet: spawn from any URDF by naming its
-left and right wheel joints, drive by joint velocity control, read wheel angles and truth."""
+left and right wheel joints, drive by joint velocity control, read wheel angles and truth.
+
+The robot's frame is the base frame turned by spec.base_yaw_offset, so that its x axis is the
+direction it drives; poses, rotations and the camera all use the robot's frame. Wheel joint
+velocities and angles are multiplied by spec.left_sign / right_sign, so that forward is positive."""
 from __future__ import annotations
 
 import math
@@ -9,6 +13,7 @@ import pybullet as p
 
 from testbed.assets import urdf_path
 from testbed.config import ConfigError, Pose2D, RobotSpec
+from testbed.robot import calibrate as calibration
 from testbed.sim.quiet import quiet_stdout
 from testbed.sim.world import yaw_of
 
@@ -16,11 +21,20 @@ WHEEL_FRICTION = 2.0   # rubber on concrete is about 1; 2 keeps traction under t
 
 
 class DiffDriveRobot:
-    def __init__(self, spec: RobotSpec, client: int, start: Pose2D):
+    def __init__(self, spec: RobotSpec, client: int, start: Pose2D, calibrate: bool | None = None):
+        """calibrate: drive a copy of the spec in a private client first (robot/calibrate.py) and
+        refuse it if it goes the wrong way; None follows spec.calibrate."""
         self.spec = spec
         self.client = client
         c = client
-        orn = p.getQuaternionFromEuler([0, 0, start.yaw])
+        if spec.calibrate if calibrate is None else calibrate:
+            params = p.getPhysicsEngineParameters(physicsClientId=c)
+            check_spec(spec, params["fixedTimeStep"], params["numSolverIterations"])
+        # the base's rotation from the robot's frame (x forward)
+        self._R_offset = np.array([[math.cos(spec.base_yaw_offset), -math.sin(spec.base_yaw_offset), 0.0],
+                                   [math.sin(spec.base_yaw_offset), math.cos(spec.base_yaw_offset), 0.0],
+                                   [0.0, 0.0, 1.0]])
+        orn = p.getQuaternionFromEuler([0, 0, start.yaw - spec.base_yaw_offset])
         with quiet_stdout():
             try:
                 self.body = p.loadURDF(urdf_path(spec.urdf), [start.x, start.y, spec.base_z + spec.wheel_radius],
@@ -73,7 +87,7 @@ class DiffDriveRobot:
         half = s.track * s.scale / 2
         wl = (self.v_cmd - self.w_cmd * half) / r
         wr = (self.v_cmd + self.w_cmd * half) / r
-        vel = [wl] * len(self.left) + [wr] * len(self.right)
+        vel = [s.left_sign * wl] * len(self.left) + [s.right_sign * wr] * len(self.right)
         p.setJointMotorControlArray(self.body, self.wheels, p.VELOCITY_CONTROL, targetVelocities=vel,
                                     forces=[s.wheel_force] * len(self.wheels), physicsClientId=self.client)
 
@@ -90,15 +104,20 @@ class DiffDriveRobot:
         states = p.getJointStates(self.body, self.wheels, physicsClientId=self.client)
         a = [s[0] for s in states]
         n = len(self.left)
-        return float(np.mean(a[:n])), float(np.mean(a[n:]))
+        return self.spec.left_sign * float(np.mean(a[:n])), self.spec.right_sign * float(np.mean(a[n:]))
 
     def true_pose(self) -> tuple[float, float, float]:
         pos, orn = p.getBasePositionAndOrientation(self.body, physicsClientId=self.client)
-        return pos[0], pos[1], yaw_of(orn)
+        if not self.spec.base_yaw_offset:
+            return pos[0], pos[1], yaw_of(orn)
+        yaw = yaw_of(orn) + self.spec.base_yaw_offset
+        return pos[0], pos[1], math.atan2(math.sin(yaw), math.cos(yaw))
 
     def true_pose3d(self) -> tuple[np.ndarray, np.ndarray]:
+        """Base position and the robot frame's rotation (x forward)."""
         pos, orn = p.getBasePositionAndOrientation(self.body, physicsClientId=self.client)
-        return np.asarray(pos), np.asarray(p.getMatrixFromQuaternion(orn)).reshape(3, 3)
+        R = np.asarray(p.getMatrixFromQuaternion(orn)).reshape(3, 3)
+        return np.asarray(pos), (R @ self._R_offset if self.spec.base_yaw_offset else R)
 
     def _camera_mount(self) -> tuple[float, float]:
         """Camera position as (forward offset in the base frame, height above the ground)."""
@@ -124,3 +143,16 @@ class DiffDriveRobot:
         """Angle between the base z axis and the world vertical [rad] (tipping check)."""
         _, R = self.true_pose3d()
         return math.acos(float(np.clip(R[2, 2], -1, 1)))
+
+
+def calibrate_spec(spec: RobotSpec, time_step: float = 1 / 120,
+                   solver_iterations: int = 50) -> calibration.Calibration:
+    """What a short forward drive and a turn of `spec` show (robot/calibrate.py), in a private client."""
+    return calibration.calibrate(spec, lambda c, pose: DiffDriveRobot(spec, c, pose, calibrate=False),
+                                 time_step, solver_iterations)
+
+
+def check_spec(spec: RobotSpec, time_step: float, solver_iterations: int) -> calibration.Calibration:
+    """calibrate_spec once per process and spec; ConfigError for a robot that goes the wrong way."""
+    return calibration.check(spec, lambda c, pose: DiffDriveRobot(spec, c, pose, calibrate=False),
+                             time_step, solver_iterations)
