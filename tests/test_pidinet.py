@@ -134,14 +134,14 @@ def test_fast_path_matches_forward(variant, onednn, monkeypatch):
 
 @pytest.mark.parametrize("threads", [1, 2, 3])
 def test_edge_detector_chunks_and_workers_agree(threads, monkeypatch):
-    """Images split into passes (CHUNK_PIXELS) and across worker threads give the same maps."""
+    """Torch: images split into passes (CHUNK_PIXELS) and across worker threads give the same maps."""
     monkeypatch.setattr(pidinet, "CHUNK_PIXELS", 2 * 24 * 20)   # two images per pass
     torch.manual_seed(6)
     model = build_pidinet("tiny").eval()
     rgb = np.random.default_rng(1).integers(0, 256, (5, 24, 20, 3), dtype=np.uint8)
-    edges = EdgeDetector("tiny", weights=model.state_dict(), threads=threads).predict(rgb)
+    edges = EdgeDetector("tiny", weights=model.state_dict(), threads=threads, backend="torch").predict(rgb)
     assert torch.get_num_threads() == threads   # the workers' single thread did not leak out
-    whole = EdgeDetector("tiny", weights=model.state_dict(), threads=1)
+    whole = EdgeDetector("tiny", weights=model.state_dict(), threads=1, backend="torch")
     monkeypatch.setattr(pidinet, "CHUNK_PIXELS", 10 ** 9)        # the whole batch at once
     np.testing.assert_allclose(edges, whole.predict(rgb), atol=1e-6)
 

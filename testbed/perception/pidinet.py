@@ -413,6 +413,7 @@ def _keep_activation_pages() -> None:
 
 
 PRECISIONS = ("float32", "bfloat16", "auto")
+BACKENDS = ("auto", "torch", "openvino")
 _said_auto = False
 
 
@@ -468,6 +469,28 @@ def require_bfloat16() -> None:
                           "(oneDNN needs AVX512 BW/VL/DQ or AVX-NE-CONVERT); use float32 or auto")
 
 
+def resolve_backend(backend: str, precision: str) -> str:
+    """What runs the network: "openvino" for float32 where the openvino package imports and
+    `backend` is auto or openvino, else "torch". An explicit openvino that cannot run (not
+    installed, or bfloat16) is a ConfigError (one line)."""
+    from testbed.config import ConfigError
+    from testbed.perception.pidinet_openvino import openvino_available
+
+    if backend not in BACKENDS:
+        raise ValueError(f"edge backend must be one of {', '.join(BACKENDS)}, not {backend!r}")
+    if backend == "torch":
+        return "torch"
+    if backend == "openvino":
+        if precision != "float32":
+            raise ConfigError(f"perception.edge_backend=openvino runs float32 only, not {precision}; "
+                              "use edge_backend=torch or auto")
+        if not openvino_available():
+            raise ConfigError("perception.edge_backend=openvino: the openvino package is not installed "
+                              "(pip install 'testbed[openvino]'); use edge_backend=torch or auto")
+        return "openvino"
+    return "openvino" if precision == "float32" and openvino_available() else "torch"
+
+
 # Images per forward pass are chosen so a pass holds about this many pixels (one 256 x 256 image):
 # a batch of six 256 x 256 images has 31 MB per 20-channel activation, which misses the caches;
 # one image at a time took 0.8x the time of six at once.
@@ -475,7 +498,8 @@ CHUNK_PIXELS = 256 * 256
 
 
 class EdgeDetector:
-    """Batched CPU edge detection with a converted (plain-conv) PiDiNet and `fused_edges`.
+    """Batched CPU edge detection with a converted (plain-conv) PiDiNet: through OpenVINO
+    (perception/pidinet_openvino.py) or torch's `fused_edges`, as `backend` says.
 
     weights: None (the shipped testbed/data weights for `variant`), a path, or a state_dict.
     threads: with 1, torch's process-wide thread count is set to 1 (and kept). With more, a
@@ -486,10 +510,13 @@ class EdgeDetector:
     precision: "float32", "bfloat16" (weights and activations; the probabilities differ from
     float32's by about 0.01), or "auto": bfloat16 where the CPU computes it
     natively (oneDNN on AVX512-BF16 or AMX), else float32. `self.precision` says which it is.
+    backend: "auto" (OpenVINO for float32 where installed, else torch), "torch" or "openvino";
+    `self.backend` says which runs. OpenVINO compiles the network for each new image size on
+    first use (seconds) and runs a batch with `threads` threads of its own.
     """
 
     def __init__(self, variant: str = "tiny", weights: StateSource | None = None,
-                 threads: int = 1, precision: str = "float32"):
+                 threads: int = 1, precision: str = "float32", backend: str = "auto"):
         model = build_pidinet(variant)
         state = _shipped_state_dict(variant) if weights is None else read_state_dict(weights)
         model.load_state_dict(state, strict=True)
@@ -497,6 +524,12 @@ class EdgeDetector:
         self.dtype = torch.bfloat16 if self.precision == "bfloat16" else torch.float32
         self.model = model.convert().eval().to(self.dtype).to(memory_format=torch.channels_last)
         self.threads = threads
+        self.backend = resolve_backend(backend, self.precision)
+        self._openvino = None
+        if self.backend == "openvino":
+            from testbed.perception.pidinet_openvino import OpenVinoEdges
+
+            self._openvino = OpenVinoEdges(self.model, threads)
         self._pool: ThreadPoolExecutor | None = None
         _keep_activation_pages()
         std = torch.tensor(IMAGENET_STD).view(1, 3, 1, 1)
@@ -510,6 +543,11 @@ class EdgeDetector:
         if rgb.dtype != np.uint8 or rgb.ndim != 4 or rgb.shape[-1] != 3:
             raise ValueError(f"expected uint8 (N,H,W,3), got {rgb.dtype} {rgb.shape}")
         out = np.empty(rgb.shape[:3], np.float32)
+        if self._openvino is not None:
+            # the same normalisation as _run, in float32; OpenVINO threads the batch itself
+            x = rgb.transpose(0, 3, 1, 2).astype(np.float32) * self._scale.numpy() - self._offset.numpy()
+            out[:] = self._openvino.fused(x)[:, 0]
+            return out
         _use_torch_threads(self.threads)
         workers = min(self.threads, len(rgb))
         if workers <= 1:

@@ -17,7 +17,8 @@ DRIVE_S = 0.4        # each manoeuvre lasts this long: the diffbot covers 0.1 m 
 SETTLE_S = 0.1       # let a robot spawned at its nominal height come to rest on the floor first
 MAX_CHECK_SPEED = 0.3     # m/s commanded forward (or the spec's top speed if lower)
 MAX_CHECK_OMEGA = 1.0     # rad/s commanded turn (or the spec's top turn rate if lower)
-MOVED_FRACTION = 0.25     # a robot covering under this share of the commanded distance does not move
+MOVED_FRACTION = 0.25
+SHIPPED_URDF = RobotSpec().urdf   # the diffbot     # a robot covering under this share of the commanded distance does not move
 
 
 @dataclass(frozen=True)
@@ -28,6 +29,7 @@ class Calibration:
     yaw_in_forward_rad: float  # heading change while commanded forward (a one-sided wheel sign)
     turn_rad: float           # heading change while commanded a positive turn
     commanded_m: float        # distance the forward command asks for
+    commanded_turn_rad: float  # heading change the turn command asks for
     odometry_ratio: float     # wheel-encoder distance over the true distance while going forward
     motion_angle_rad: float   # direction the base moved, as an angle in the base frame
 
@@ -51,7 +53,7 @@ class Calibration:
 
     def summary(self) -> str:
         return (f"forward {self.forward_m:.3f} m of {self.commanded_m:.3f} m commanded ({self.sideways_m:+.3f} m "
-                f"sideways), turn {self.turn_rad:+.2f} rad, wheel odometry {self.odometry_ratio:.2f}x the truth")
+                f"sideways), turn {self.turn_rad:+.2f} rad of {self.commanded_turn_rad:+.2f} rad commanded, wheel odometry {self.odometry_ratio:.2f}x the truth")
 
 
 def _direction(angle: float) -> str:
@@ -101,13 +103,18 @@ def calibrate(spec: RobotSpec, spawn: Callable[[int, Pose2D], object], time_step
     r = spec.wheel_radius * spec.scale
     odo = r * 0.5 * ((wheels1[0] - wheels0[0]) + (wheels1[1] - wheels0[1]))
     moved = math.hypot(dx, dy)
-    # commanded distance: the ramp at max_accel up to v, then v
-    t_ramp = min(DRIVE_S, v / spec.max_accel)
-    commanded = v * (DRIVE_S - t_ramp) + 0.5 * spec.max_accel * t_ramp ** 2
+    w = min(MAX_CHECK_OMEGA, spec.max_omega)
     return Calibration(forward_m=fwd, sideways_m=side, yaw_in_forward_rad=_wrap(yaw1 - yaw0),
-                       turn_rad=_wrap(yaw3 - yaw2), commanded_m=commanded,
+                       turn_rad=_wrap(yaw3 - yaw2), commanded_m=_ramped(v, spec.max_accel),
+                       commanded_turn_rad=_ramped(w, spec.max_alpha),
                        odometry_ratio=odo / moved if moved > 1e-6 else float("nan"),
                        motion_angle_rad=_wrap(math.atan2(side, fwd) + spec.base_yaw_offset))
+
+
+def _ramped(speed: float, accel: float) -> float:
+    """How far DRIVE_S of a command reaches: a ramp at accel up to speed, then speed."""
+    t_ramp = min(DRIVE_S, speed / accel)
+    return speed * (DRIVE_S - t_ramp) + 0.5 * accel * t_ramp ** 2
 
 
 def _wrap(a: float) -> float:
@@ -120,7 +127,7 @@ _checked: dict[tuple, Calibration] = {}
 def check(spec: RobotSpec, spawn: Callable[[int, Pose2D], object], time_step: float,
           solver_iterations: int) -> Calibration:
     """The calibration of `spec`, once per process for each spec and physics setting (said in one
-    line on stderr); raises ConfigError (one line) for a robot that does not drive forward or
+    line on stderr, except for the shipped diffbot); raises ConfigError (one line) for a robot that does not drive forward or
     turns the wrong way."""
     key = (spec.model_dump_json(), round(time_step, 9), solver_iterations)
     if key not in _checked:
@@ -128,6 +135,7 @@ def check(spec: RobotSpec, spawn: Callable[[int, Pose2D], object], time_step: fl
         problem = cal.problem(spec)
         if problem:
             raise ConfigError(f"robot {spec.urdf}: {problem}")
-        sys.stderr.write(f"testbed: robot {spec.urdf} calibrated: {cal.summary()}\n")
+        if spec.urdf != SHIPPED_URDF:   # the shipped robot's drive is tested; a user's is worth a line
+            sys.stderr.write(f"testbed: robot {spec.urdf} calibrated: {cal.summary()}\n")
         _checked[key] = cal
     return _checked[key]
