@@ -275,9 +275,21 @@ class BenchGroup(click.Group):
         return super().parse_args(ctx, args)
 
 
+def robot_counts(ctx, param, value: str) -> list[int]:
+    """'6' or '2,4,6,8,12': team sizes, each 1 to 12."""
+    try:
+        counts = [int(v) for v in value.split(",") if v.strip()]
+    except ValueError:
+        raise click.BadParameter(f"expected a team size or a comma-separated list of them, got {value!r}") from None
+    if not counts or any(not 1 <= n <= 12 for n in counts):
+        raise click.BadParameter(f"team sizes must be 1 to 12, got {value!r}")
+    return counts
+
+
 @cli.group(cls=BenchGroup, invoke_without_command=True, subcommand_metavar="[perception|memory ...]")
 @click.argument("world", default="warehouse")
-@click.option("--robots", type=int, default=6)
+@click.option("--robots", default="6", callback=robot_counts, metavar="N[,N...]",
+              help="team size; several (2,4,6,8,12) print a scaling table, one episode each")
 @click.option("--mode", type=click.Choice(MODES), default="semantic")
 @click.option("--perception", type=click.Choice(["realistic", "ideal"]), default="realistic")
 @click.option("--steps", type=int, default=60)
@@ -286,15 +298,21 @@ class BenchGroup(click.Group):
 @click.option("--json", "as_json", is_flag=True, help="print the figures as JSON")
 @click.pass_context
 def bench(ctx, world, robots, mode, perception, steps, seed, overrides, as_json):
-    """Time a fixed scenario stage by stage (real-time factor, memory, pipeline / render).
+    """Time a fixed scenario stage by stage (real-time factor, memory, pipeline / render);
+    with several team sizes (--robots 2,4,6,8,12), a scaling table.
 
     `testbed bench perception` instead times render, edges, anchors and detection per image;
     `testbed bench memory` follows memory over a long episode."""
     if ctx.invoked_subcommand is not None:
         return
-    from testbed.benchmarks.speed import format_bench, run_bench
+    from testbed.benchmarks.speed import format_bench, format_scaling, run_bench, run_scaling
 
-    r = run_bench(world, robots, mode, perception, steps, seed, overrides)
+    load_config(world, (), overrides, mode=mode, robots=max(robots), seed=seed, max_steps=steps)  # bad input: before any run
+    if len(robots) > 1:
+        r = run_scaling(world, robots, mode, perception, steps, seed, overrides)
+        click.echo(json.dumps(r, indent=2) if as_json else format_scaling(r))
+        return
+    r = run_bench(world, robots[0], mode, perception, steps, seed, overrides)
     click.echo(json.dumps(r, indent=2) if as_json else format_bench(r))
 
 

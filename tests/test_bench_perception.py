@@ -25,7 +25,12 @@ def test_bench_perception_table_and_json(tmp_path):
     assert len(s["load_average"]) == 2 and "load average" in r.stdout
     other = s["edge_precision_other"]   # bfloat16 where the CPU has it natively
     assert s["edge_precision"] == "float32" and other in (None, "bfloat16")
-    assert list(res["stages"]) == STAGES[:3] + ([f"edges 256x256 {other}"] if other else []) + STAGES[3:]
+    backend_other = s["edge_backend_other"]   # OpenVINO beside torch where it is installed
+    assert s["edge_backend"] in ("torch", "openvino") and backend_other in (None, "torch", "openvino")
+    both = [f"edges 256x256 {backend_other}", f"edges 128x96 {backend_other}"] if backend_other else []
+    assert list(res["stages"]) == STAGES[:3] + both + ([f"edges 256x256 {other}"] if other else []) + STAGES[3:]
+    if backend_other:
+        assert f"ms through {backend_other}" in r.stdout
     if other:
         assert f"ms in {other}" in r.stdout
     for st in res["stages"].values():

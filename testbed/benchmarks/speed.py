@@ -67,6 +67,62 @@ def format_bench(r: dict) -> str:
     return "\n".join(lines)
 
 
+# ---------------------------------------------------------------- testbed bench --robots 2,4,6
+
+def _bench_in_child(kwargs: dict) -> dict:
+    return run_bench(**kwargs)
+
+
+def run_scaling(world: str = "warehouse", counts=(2, 4, 6, 8, 12), mode: str = "semantic",
+                perception: str = "realistic", steps: int = 60, seed: int = 0, overrides=()) -> dict:
+    """run_bench for each team size, each in a fresh process (so that its peak memory is its
+    own), and per stage its milliseconds per robot camera frame: the cost that grows with the
+    team, which per-call medians hide when a stage runs once per step for everyone."""
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
+    method = "fork" if "fork" in multiprocessing.get_all_start_methods() else "spawn"
+    runs = []
+    for n in counts:
+        kwargs = dict(world=world, robots=n, mode=mode, perception=perception, steps=steps, seed=seed,
+                      overrides=tuple(overrides))
+        with ProcessPoolExecutor(1, mp_context=multiprocessing.get_context(method)) as pool:
+            r = pool.submit(_bench_in_child, kwargs).result()
+        frames = r["robot_camera_frames"]
+        r["ms_per_robot_frame"] = {name: 1e3 * st["total_s"] / frames if frames else float("nan")
+                                   for name, st in r["stages"].items()}
+        runs.append(r)
+    return {"scenario": {"world": world, "robots": list(counts), "mode": mode, "perception": perception,
+                         "steps": steps, "seed": seed, "cpus": os.cpu_count(),
+                         "load_average": os.getloadavg()[0]},
+            "runs": runs}
+
+
+def format_scaling(r: dict) -> str:
+    s, runs = r["scenario"], r["runs"]
+    stages = list(dict.fromkeys(name for run in runs for name in run["ms_per_robot_frame"]))
+    width = 22
+
+    def row(label, values, fmt):
+        return f"{label:<{width}}" + "".join(f"{fmt(v):>9}" for v in values)
+
+    lines = [f"scaling: {s['world']}, {s['mode']}, {s['perception']} perception, {s['steps']} steps, seed {s['seed']}, "
+             f"{s['cpus']} CPUs (load average {s['load_average']:.1f} at the end)",
+             row("robots", [run["scenario"]["robots"] for run in runs], str),
+             row("real-time factor", [run["real_time_factor"] for run in runs], lambda v: f"{v:.2f}"),
+             row("wall s", [run["wall_s"] for run in runs], lambda v: f"{v:.1f}"),
+             row("robot camera frames", [run["robot_camera_frames"] for run in runs], str),
+             row("peak memory MiB", [run["peak_memory_mib"] for run in runs], lambda v: f"{v:.0f}"),
+             "ms per robot camera frame:"]
+    for name in stages:
+        lines.append(row(f"  {name}", [run["ms_per_robot_frame"].get(name, 0.0) for run in runs],
+                         lambda v: f"{v:.2f}"))
+    lines.append(row("  all stages", [sum(run["ms_per_robot_frame"].values()) for run in runs],
+                     lambda v: f"{v:.2f}"))
+    lines.append(row("  whole loop", [run["pipeline_ms_per_frame"] for run in runs], lambda v: f"{v:.2f}"))
+    return "\n".join(lines)
+
+
 # ---------------------------------------------------------------- testbed bench perception
 
 def _free_pose(rng, layout, taken: list, targets) -> tuple[float, float, float]:
@@ -123,10 +179,18 @@ def run_perception_bench(world: str = "warehouse", robots: int = 6, poses: int =
     try:
         K, size = ep.camera.K, cfg.world.targets.size
         pc = cfg.perception
-        edges = EdgeDetector(pc.edge_model, threads=cfg.run.threads, precision=pc.edge_precision)
+        edges = EdgeDetector(pc.edge_model, threads=cfg.run.threads, precision=pc.edge_precision,
+                             backend=pc.edge_backend)
+        # the other CPU backend too (float32), so that a user sees what OpenVINO saves
+        from testbed.perception.pidinet_openvino import openvino_available
+
+        backend_other = ("torch" if edges.backend == "openvino" else
+                         "openvino" if edges.precision == "float32" and openvino_available() else None)
+        edges_backend_other = (EdgeDetector(pc.edge_model, threads=cfg.run.threads, precision="float32",
+                                            backend=backend_other) if backend_other else None)
         # the other precision too, at the checked size, so a user sees what the choice costs
         other = "float32" if edges.precision == "bfloat16" else ("bfloat16" if native_bfloat16() else None)
-        edges_other = (EdgeDetector(pc.edge_model, threads=cfg.run.threads, precision=other)
+        edges_other = (EdgeDetector(pc.edge_model, threads=cfg.run.threads, precision=other, backend="torch")
                        if other else None)
         rng = np.random.default_rng(seed)
         sets = []   # per pose set: the robot poses and, per robot, what its camera frame gives
@@ -165,6 +229,13 @@ def run_perception_bench(world: str = "warehouse", robots: int = 6, poses: int =
             f"edges {K.width}x{K.height}": (lambda v: edges.predict(v["rgb"][None]),
                                             lambda vs: edges.predict(np.stack([v["rgb"] for v in vs]))),
         }
+        if edges_backend_other is not None:
+            stages[f"edges {edge_size}x{edge_size} {backend_other}"] = (
+                lambda v: edges_backend_other.predict(v["rgb_edge"][None]),
+                lambda vs: edges_backend_other.predict(np.stack([v["rgb_edge"] for v in vs])))
+            stages[f"edges {K.width}x{K.height} {backend_other}"] = (
+                lambda v: edges_backend_other.predict(v["rgb"][None]),
+                lambda vs: edges_backend_other.predict(np.stack([v["rgb"] for v in vs])))
         if edges_other is not None:
             stages[f"edges {edge_size}x{edge_size} {other}"] = (
                 lambda v: edges_other.predict(v["rgb_edge"][None]),
@@ -194,7 +265,8 @@ def run_perception_bench(world: str = "warehouse", robots: int = 6, poses: int =
         "scenario": {"world": world, "robots": robots, "poses": poses, "repeats": repeats, "seed": seed,
                      "camera": f"{K.width}x{K.height}", "edge_input": f"{edge_size}x{edge_size}",
                      "edge_model": cfg.perception.edge_model, "edge_precision": edges.precision,
-                     "edge_precision_other": other, "torch_threads": cfg.run.threads,
+                     "edge_precision_other": other, "edge_backend": edges.backend,
+                     "edge_backend_other": backend_other, "torch_threads": cfg.run.threads,
                      "load_average": [load_start, os.getloadavg()[0]], "cpus": os.cpu_count()},
         "stages": {name: {k: _stats(v) for k, v in t.items()} for name, t in times.items()},
     }
@@ -208,7 +280,8 @@ def format_perception_bench(r: dict) -> str:
         return f"{st['median_ms']:>10.2f}  ({st['min_ms']:.1f}-{st['max_ms']:.1f})".ljust(26)
 
     lines = [f"perception cost per image: {s['world']}, {n} robots x {s['poses']} pose sets, {s['repeats']} repeats, "
-             f"camera {s['camera']}, PiDiNet {s['edge_model']} (converted, {s['edge_precision']}), "
+             f"camera {s['camera']}, PiDiNet {s['edge_model']} (converted, {s['edge_precision']}, "
+             f"{s.get('edge_backend', 'torch')}), "
              f"torch threads {s['torch_threads']}",
              f"load average {s['load_average'][0]:.1f} at start, {s['load_average'][1]:.1f} at end, "
              f"on {s['cpus']} CPUs (other processes slow every figure)",
@@ -221,5 +294,10 @@ def format_perception_bench(r: dict) -> str:
     if other:
         edge_other = r["stages"][f"edges {s['edge_input']} {other}"]["batched"]["median_ms"]
         line += f", {edge_other:.1f} ms in {other}"
+    backend_other = s.get("edge_backend_other")
+    if backend_other:
+        cam = f"edges {s['camera']}"
+        line += (f"; at {s['camera']}: {r['stages'][cam]['batched']['median_ms']:.1f} ms through {s['edge_backend']}, "
+                 f"{r['stages'][f'{cam} {backend_other}']['batched']['median_ms']:.1f} ms through {backend_other}")
     lines.append(line + f" (target 20 ms) beside render {r['stages']['render']['single']['median_ms']:.1f} ms")
     return "\n".join(lines)
