@@ -1,15 +1,18 @@
 """The converted (plain-conv) PiDiNet's fused edge map through OpenVINO on the CPU: the torch
-module is converted once per image size (`openvino.convert_model`, dynamic batch), compiled
-with the latency hint, float32 arithmetic and a fixed thread count, and run by `fused`. Torch
-keeps training, bfloat16 and CUDA (perception/pidinet.py)."""
+module is converted once (`openvino.convert_model`, any batch and image size), compiled with the
+latency hint, float32 arithmetic and a fixed thread count, and run by `fused`. Torch keeps
+training, bfloat16 and CUDA (perception/pidinet.py)."""
 from __future__ import annotations
 
 import functools
+import hashlib
 import warnings
 
 import numpy as np
 import torch
 from torch import nn
+
+EXAMPLE_SIZE = (96, 128)   # traced at the camera's default size; the compiled model takes any size
 
 
 @functools.cache
@@ -40,34 +43,45 @@ class _FusedOnly(nn.Module):
         return self.net(x)[-1]
 
 
+def _digest(net: nn.Module) -> str:
+    h = hashlib.sha256()
+    for name, t in net.state_dict().items():
+        h.update(name.encode())
+        h.update(t.detach().float().contiguous().numpy().tobytes())
+    return h.hexdigest()
+
+
+_compiled: dict[tuple[str, int], object] = {}   # (weights digest, threads) -> compiled model
+
+
+def _compile(net: nn.Module, threads: int):
+    """Conversion (about 1 s on 2 cores) and compilation (0.2 s), once per process for each set
+    of weights and thread count: an episode builds its EdgeDetector anew."""
+    key = (_digest(net), threads)
+    if key not in _compiled:
+        import openvino as ov
+
+        # conversion traces the module with torch.jit, whose deprecation and tracer warnings
+        # say nothing about this network (it has no data-dependent control flow)
+        with torch.no_grad(), warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            model = ov.convert_model(_FusedOnly(net).eval(), example_input=torch.zeros(1, 3, *EXAMPLE_SIZE),
+                                     input=[ov.PartialShape([-1, 3, -1, -1])])
+        _compiled[key] = _core().compile_model(model, "CPU", {
+            "PERFORMANCE_HINT": "LATENCY",
+            "INFERENCE_NUM_THREADS": threads,
+            "INFERENCE_PRECISION_HINT": "f32",   # never bf16/f16 on CPUs that have them: same results as torch
+        })
+    return _compiled[key]
+
+
 class OpenVinoEdges:
     """`fused(x)`: the fused edge probability (N,1,H,W) of normalised float32 images x (N,3,H,W),
     as net(x)[-1] of the converted float32 network `net` computes it (within float rounding)."""
 
     def __init__(self, net: nn.Module, threads: int = 1):
-        self.net = _FusedOnly(net).eval()
         self.threads = threads
-        self._compiled: dict[tuple[int, int], object] = {}   # (H, W) -> compiled model
-
-    def _compile(self, height: int, width: int):
-        import openvino as ov
-
-        example = torch.zeros(1, 3, height, width)
-        # conversion traces the module with torch.jit, whose deprecation and tracer warnings
-        # say nothing about this network (it has no data-dependent control flow)
-        with torch.no_grad(), warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            model = ov.convert_model(self.net, example_input=example,
-                                     input=[ov.PartialShape([-1, 3, height, width])])
-        return _core().compile_model(model, "CPU", {
-            "PERFORMANCE_HINT": "LATENCY",
-            "INFERENCE_NUM_THREADS": self.threads,
-            "INFERENCE_PRECISION_HINT": "f32",   # never bf16/f16 on CPUs that have them: same results as torch
-        })
+        self._model = _compile(net, threads)
 
     def fused(self, x: np.ndarray) -> np.ndarray:
-        size = (x.shape[2], x.shape[3])
-        if size not in self._compiled:
-            self._compiled[size] = self._compile(*size)
-        compiled = self._compiled[size]
-        return compiled(np.ascontiguousarray(x, dtype=np.float32))[compiled.output(0)]
+        return self._model(np.ascontiguousarray(x, dtype=np.float32))[self._model.output(0)]

@@ -14,7 +14,8 @@ class PerceptionConfig(Section):
         "AVX512-BF16 and scores 0.004 lower ODS; auto picks it where native. Results depend on it")
     edge_backend: Literal["auto", "torch", "openvino"] = Field(
         "auto", description="what runs float32 PiDiNet on the CPU: auto takes OpenVINO where it is "
-        "installed (1.7x faster, same probabilities within 1e-6), else torch; bfloat16 always runs in torch")
+        "installed (probabilities within 1e-6 of torch; on shared cores its single images no longer stall "
+        "on torch's spinning threads), else torch; bfloat16 always runs in torch")
     edge_threshold: float = Field(0.5, gt=0, lt=1)
     edge_grid: int = Field(256, ge=8, description="edge mask is edge_grid x edge_grid bits")
     edge_cell_m: float = Field(0.05, gt=0, description="bird's-eye cell size of the edge mask")
