@@ -88,3 +88,13 @@ def test_cli_refuses_raw_r2d2_in_one_line(tmp_path):
     errors = [line for line in r.stderr.splitlines() if line.startswith("testbed: error:")]
     assert len(errors) == 1 and "robot.base_yaw_offset=-1.57" in errors[0] and "Traceback" not in r.stderr
     assert not out.exists()
+
+
+def test_r2d2_with_its_heading_in_the_spec_completes_a_mission(tmp_path):
+    """The robot frame carries through the episode: planning, camera, odometry and pickup."""
+    from testbed.runner import run_to_dir
+
+    cfg = config.load("small", [str(EXAMPLES / "r2d2.yaml")],
+                      ["perception.mode=ideal", "run.max_steps=200", "world.targets.count=1"], mode="oracle", robots=1)
+    m = run_to_dir(cfg, tmp_path / "r2d2", plot=False)
+    assert m["completed"] and m["targets_delivered"] == 1, m
