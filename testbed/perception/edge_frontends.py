@@ -39,7 +39,8 @@ class PidinetEdges:
         from testbed.perception.pidinet import EdgeDetector
 
         p = cfg.perception
-        self.net = EdgeDetector(p.edge_model, threads=cfg.run.threads, precision=p.edge_precision)
+        self.net = EdgeDetector(p.edge_model, threads=cfg.run.threads, precision=p.edge_precision,
+                                backend=p.edge_backend)
 
     def predict(self, frames) -> list[np.ndarray]:
         return list(self.net.predict(np.stack([f.seen.rgb for f in frames])))
