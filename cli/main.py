@@ -204,14 +204,16 @@ def run(world, mode, robots, seed, max_steps, perception, overrides, config_file
 
 @cli.command()
 @click.argument("run_dir", type=click.Path(exists=True, file_okay=False))
-@click.option("--run", "run_id", default=None, help="in a sweep folder: the id of the run to replay (DIR/runs/ID)")
-@click.option("--out", type=click.Path(dir_okay=False), default=None,
+@click.option("--run", "run_id", default=None, show_default="none: RUN_DIR is a run folder",
+              help="in a sweep folder: the id of the run to replay (DIR/runs/ID)")
+@click.option("--out", type=click.Path(dir_okay=False), default=None, show_default="no video",
               help="write a top-down video FILE.mp4 instead of the Rerun recording")
 @click.option("--fps", type=click.FloatRange(min=0, min_open=True), default=None,
               help="video frames per simulated second, poses interpolated [default: one frame per step]")
-@click.option("--frame-png", type=click.Path(dir_okay=False), default=None,
+@click.option("--frame-png", type=click.Path(dir_okay=False), default=None, show_default="no frame",
               help="write one top-down frame as a PNG instead (the last step, or --frame-step)")
-@click.option("--frame-step", type=click.IntRange(min=1), default=None, help="the step --frame-png draws")
+@click.option("--frame-step", type=click.IntRange(min=1), default=None, show_default="the last step",
+              help="the step --frame-png draws")
 @click.option("--rrd", type=click.Path(dir_okay=False), default=None,
               help="where the recording goes [default: RUN_DIR/episode.rrd, kept if it was recorded live]")
 def replay(run_dir, run_id, out, fps, frame_png, frame_step, rrd):

@@ -152,7 +152,7 @@ def test_edges_train_writes_to_the_user_folder_by_default(monkeypatch, tmp_path)
     from click.testing import CliRunner
 
     from testbed.cli.edges_cmd import edges
-    from testbed.perception import edge_train
+    from testbed.edge_training import train as edge_train
 
     got = {}
     monkeypatch.setenv("XDG_DATA_HOME", str(tmp_path))

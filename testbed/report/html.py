@@ -47,11 +47,11 @@ def _config(run_dir: Path) -> dict:
 
 def _identity(row: dict, run_dir: Path) -> str:
     """What makes two runs the same run: the whole effective config (seed included), else,
-    without a config.yaml, the row's configuration columns and seed."""
+    without a config.yaml, the folder itself (a run given twice)."""
     cfg = _config(run_dir)
     if cfg:
         return json.dumps(cfg, sort_keys=True, default=str)
-    return json.dumps({k: v for k, v in row.items() if k in FILL or F.is_param(k)}, sort_keys=True, default=str)
+    return str(Path(run_dir).resolve())
 
 
 def _fill(row: dict, run_dir: Path, keys: dict[str, str]) -> dict:
