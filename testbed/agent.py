@@ -411,7 +411,7 @@ class Agent:
         if self.proximity is None or v == 0.0:
             return v
         ahead = 0.0 if v > 0 else np.pi
-        diff = np.abs((RING_ANGLES - ahead + np.pi) % (2 * np.pi) - np.pi)
+        diff = np.abs(wrap(RING_ANGLES - ahead))
         near = float(self.proximity[diff <= SAFETY_HALF_ANGLE].min())
         if near < SAFETY_STOP_M:
             return 0.0

@@ -16,9 +16,11 @@ MODEL_SUFFIXES = (".urdf", ".sdf")
 
 
 def world_rng(seed: int) -> np.random.Generator:
-    """The world's generator as an episode draws it (testbed.episode.Seeds.split: the first of
-    four children of the run seed), so the layout checked here is the one the run builds."""
-    return np.random.default_rng(np.random.SeedSequence(seed).spawn(4)[0])
+    """The world's generator as an episode draws it, so the layout checked here is the one the
+    run builds."""
+    from testbed.sim.seeds import Seeds
+
+    return Seeds.split(seed, 1).world
 
 
 def check_world(cfg: Config) -> None:

@@ -50,9 +50,9 @@ def test_a_circle_and_an_upward_import_are_found(tmp_path, monkeypatch):
 
 def test_a_module_named_exactly_takes_that_layer_over_a_pattern():
     graph = load()
-    robot, runtime = (next(i for i, (name, _) in enumerate(graph.LAYERS) if name == n) for n in ("robot", "runtime"))
-    assert graph.layer_of("testbed.robot.diffdrive") == robot
-    assert graph.layer_of("testbed.robot.frame_pipeline") == runtime
+    sim, robot = (next(i for i, (name, _) in enumerate(graph.LAYERS) if name == n) for n in ("sim", "robot"))
+    assert graph.layer_of("testbed.sim.world") == sim
+    assert graph.layer_of("testbed.sim.carry") == robot   # named exactly on the robot layer
     assert graph.layer_of("elsewhere.module") is None
 
 

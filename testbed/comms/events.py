@@ -23,7 +23,6 @@ from testbed.comms.settings import CommsConfig
 from testbed.geometry import wrap_angle
 from testbed.types import Entity
 
-EVENTS = ("E1", "E2", "E3", "E4", "HB")
 
 
 def edge_change(prev: np.ndarray | None, cur: np.ndarray) -> float:

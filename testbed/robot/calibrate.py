@@ -12,13 +12,14 @@ from dataclasses import dataclass
 import pybullet as p
 
 from testbed.config import ConfigError, Pose2D, RobotSpec
+from testbed.geometry import wrap_angle
 
 DRIVE_S = 0.4        # each manoeuvre lasts this long: the diffbot covers 0.1 m and turns 0.3 rad
 SETTLE_S = 0.1       # let a robot spawned at its nominal height come to rest on the floor first
 MAX_CHECK_SPEED = 0.3     # m/s commanded forward (or the spec's top speed if lower)
 MAX_CHECK_OMEGA = 1.0     # rad/s commanded turn (or the spec's top turn rate if lower)
-MOVED_FRACTION = 0.25
-SHIPPED_URDF = RobotSpec().urdf   # the diffbot     # a robot covering under this share of the commanded distance does not move
+MOVED_FRACTION = 0.25     # a robot covering under this share of the commanded distance does not move
+SHIPPED_URDF = RobotSpec().urdf   # the diffbot
 
 
 @dataclass(frozen=True)
@@ -104,21 +105,17 @@ def calibrate(spec: RobotSpec, spawn: Callable[[int, Pose2D], object], time_step
     odo = r * 0.5 * ((wheels1[0] - wheels0[0]) + (wheels1[1] - wheels0[1]))
     moved = math.hypot(dx, dy)
     w = min(MAX_CHECK_OMEGA, spec.max_omega)
-    return Calibration(forward_m=fwd, sideways_m=side, yaw_in_forward_rad=_wrap(yaw1 - yaw0),
-                       turn_rad=_wrap(yaw3 - yaw2), commanded_m=_ramped(v, spec.max_accel),
+    return Calibration(forward_m=fwd, sideways_m=side, yaw_in_forward_rad=wrap_angle(yaw1 - yaw0),
+                       turn_rad=wrap_angle(yaw3 - yaw2), commanded_m=_ramped(v, spec.max_accel),
                        commanded_turn_rad=_ramped(w, spec.max_alpha),
                        odometry_ratio=odo / moved if moved > 1e-6 else float("nan"),
-                       motion_angle_rad=_wrap(math.atan2(side, fwd) + spec.base_yaw_offset))
+                       motion_angle_rad=wrap_angle(math.atan2(side, fwd) + spec.base_yaw_offset))
 
 
 def _ramped(speed: float, accel: float) -> float:
     """How far DRIVE_S of a command reaches: a ramp at accel up to speed, then speed."""
     t_ramp = min(DRIVE_S, speed / accel)
     return speed * (DRIVE_S - t_ramp) + 0.5 * accel * t_ramp ** 2
-
-
-def _wrap(a: float) -> float:
-    return math.atan2(math.sin(a), math.cos(a))
 
 
 _checked: dict[tuple, Calibration] = {}

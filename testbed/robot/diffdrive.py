@@ -139,11 +139,6 @@ class DiffDriveRobot:
         eye[2] = self.cam_z  # flat floor at z = 0
         return eye, R
 
-    def tilt(self) -> float:
-        """Angle between the base z axis and the world vertical [rad] (tipping check)."""
-        _, R = self.true_pose3d()
-        return math.acos(float(np.clip(R[2, 2], -1, 1)))
-
 
 def calibrate_spec(spec: RobotSpec, time_step: float = 1 / 120,
                    solver_iterations: int = 50) -> calibration.Calibration:

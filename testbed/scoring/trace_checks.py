@@ -26,7 +26,6 @@ import numpy as np
 
 from testbed.types import Status
 
-MAX_DUPLICATE_STEPS = 20   # the longest a duplicate may last before it fails the check
 
 
 def _groups(columns: Mapping, keep: np.ndarray | None = None):
