@@ -30,8 +30,6 @@ from testbed.sim.seeds import Seeds
 from testbed.sim.world import SimWorld
 from testbed.trace import Trace
 
-__all__ = ["Episode", "EpisodeResult", "Seeds"]
-
 
 @dataclass
 class EpisodeResult:

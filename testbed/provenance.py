@@ -16,14 +16,14 @@ KEY_PACKAGES = ("pybullet", "numpy", "scipy", "torch", "open3d", "kiss-icp", "fi
 GIT_TIMEOUT_S = 10
 
 
-def _version(dist: str) -> str | None:
+def dist_version(dist: str) -> str | None:
     try:
         return version(dist)
     except PackageNotFoundError:
         return None
 
 
-def _git(*args: str) -> str | None:
+def git_output(*args: str) -> str | None:
     """git's output in the package's folder; None without git or outside a checkout."""
     try:
         r = subprocess.run(["git", *args], cwd=Path(__file__).resolve().parent, capture_output=True,
@@ -48,15 +48,15 @@ def cpu_model() -> str | None:
 def _static() -> dict:
     """What does not change while a process lives (the dirty flag is read once too: a run
     started from a tree is described by the tree as it was then)."""
-    commit = _git("rev-parse", "HEAD")
+    commit = git_output("rev-parse", "HEAD")
     # tracked files only: run folders and caches inside a checkout do not make it dirty
-    status = _git("status", "--porcelain", "--untracked-files=no") if commit else None
+    status = git_output("status", "--porcelain", "--untracked-files=no") if commit else None
     return {
-        "testbed_version": _version("testbed"),
+        "testbed_version": dist_version("testbed"),
         "git_commit": commit,
         "git_dirty": None if status is None else bool(status),
         "python": platform.python_version(),
-        "packages": {p: _version(p) for p in KEY_PACKAGES},
+        "packages": {p: dist_version(p) for p in KEY_PACKAGES},
         "cpu": cpu_model(),
         "platform": platform.platform(),
     }

@@ -274,7 +274,7 @@ def test_report_counts_a_run_with_truncated_metrics_as_unfinished(tmp_path):
 
 def test_preflight_draws_the_episodes_world():
     """The layout the preflight checks is the one the episode builds from the same seed."""
-    from testbed.episode import Seeds
+    from testbed.sim.seeds import Seeds
     from testbed.preflight import world_rng
 
     assert world_rng(7).random() == Seeds.split(7, 3).world.random()

@@ -51,7 +51,7 @@ TEAM_SIZES = {"warehouse": (1, 2, 4, 6, 8, 12), "small": (1, 2, 4, 6, 8)}  # 12 
 @pytest.mark.parametrize("world", sorted(TEAM_SIZES))
 @pytest.mark.parametrize("seed", [0, 1, 5])
 def test_team_size_does_not_move_obstacles_or_targets(world, seed):
-    from testbed.episode import Seeds
+    from testbed.sim.seeds import Seeds
 
     w = config.load(world).world
     layouts = {n: generate(w, n, Seeds.split(seed, n).world) for n in TEAM_SIZES[world]}

@@ -37,7 +37,7 @@ def local(tmp_path_factory):
 
 
 def metric_table(rows):
-    """The table without what legitimately differs between identical runs (wall time)."""
+    """The table without what legitimately differs between identical runs (wall time, date)."""
     return sorted(({k: v for k, v in r.items() if not k.endswith("wall_s") and k != "provenance.date_utc"}
                    for r in rows),
                   key=lambda r: r["id"])

@@ -133,7 +133,7 @@ class RouteFollower:
 
 def run_seed(cfg, route_m: float, threads: int = 1) -> dict:
     """Drive the route once in cfg's world with cfg.run.seed; trajectories, metrics, costs."""
-    from testbed.episode import Seeds
+    from testbed.sim.seeds import Seeds
     from testbed.estimation.ate import ate_rmse, consistency, drift_percent, path_length
     from testbed.estimation.icp import Localizer
     from testbed.robot.diffdrive import DiffDriveRobot

@@ -29,7 +29,6 @@ import logging
 import os
 import re
 import socket
-import subprocess
 import threading
 import traceback
 import contextlib
@@ -382,19 +381,9 @@ def run_ray(tasks: list[dict], in_flight: int, on_done: Callable[[dict], None], 
 # ---------------------------------------------------------------- the sweep
 
 def package_meta() -> dict:
-    from importlib.metadata import PackageNotFoundError, version
+    from testbed.provenance import dist_version, git_output
 
-    try:
-        ver = version("testbed")
-    except PackageNotFoundError:
-        ver = None
-    try:
-        r = subprocess.run(["git", "rev-parse", "HEAD"], cwd=Path(__file__).resolve().parent,
-                           capture_output=True, text=True, timeout=10)
-        commit = r.stdout.strip() if r.returncode == 0 else None
-    except (OSError, subprocess.SubprocessError):
-        commit = None
-    return {"package": "testbed", "version": ver, "git_commit": commit}
+    return {"package": "testbed", "version": dist_version("testbed"), "git_commit": git_output("rev-parse", "HEAD")}
 
 
 FINGERPRINTED = (".py", ".yaml", ".urdf", ".pth", ".pt")

@@ -245,7 +245,7 @@ def pick_trajectory_runs(rows: list[dict]) -> list[dict]:
 def _layout(run_dir: Path):
     """The world layout of a run: its layout.json, or for a run made before the file, regenerated
     exactly as the episode made it from its seed."""
-    from testbed.episode import Seeds
+    from testbed.sim.seeds import Seeds
     from testbed.sim import layout as layout_mod
     from testbed.sim import layout_file
 

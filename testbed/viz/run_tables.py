@@ -50,7 +50,7 @@ def _layout(run_dir: Path, cfg):
     """layout.json, or for a run made before it, the layout regenerated from the run's seed."""
     if (run_dir / layout_file.LAYOUT_FILE).exists():
         return layout_file.read(run_dir / layout_file.LAYOUT_FILE)
-    from testbed.episode import Seeds
+    from testbed.sim.seeds import Seeds
     from testbed.sim import layout as layout_mod
 
     seeds = Seeds.split(cfg.run.seed, cfg.run.robots)
