@@ -242,19 +242,6 @@ def pick_trajectory_runs(rows: list[dict]) -> list[dict]:
     return [next(r for r in rows if r["mode"] == m) for m in want]
 
 
-def _layout(run_dir: Path):
-    """The world layout of a run: its layout.json, or for a run made before the file, regenerated
-    exactly as the episode made it from its seed."""
-    from testbed.sim.seeds import Seeds
-    from testbed.sim import layout as layout_mod
-    from testbed.sim import layout_file
-
-    if (run_dir / layout_file.LAYOUT_FILE).exists():
-        return layout_file.read(run_dir / layout_file.LAYOUT_FILE)[0]
-    cfg = config.validate(config.read_yaml(run_dir / "config.yaml"))
-    return layout_mod.generate(cfg.world, cfg.run.robots, Seeds.split(cfg.run.seed, cfg.run.robots).world)
-
-
 def _trace(run_dir: Path, columns: list[str]) -> dict[str, np.ndarray]:
     import pyarrow.parquet as pq
 
@@ -273,13 +260,14 @@ def trajectories(rows: list[dict]) -> Figure | None:
     """True trajectories of one run per mode (same seed, same world) over the layout, with the
     configuration they show."""
     from testbed.report.plots import draw_layout
+    from testbed.sim import layout_file
 
     runs, layouts = [], []
     for r in pick_trajectory_runs(rows):
         if not (Path(r["run_dir"]) / "trace.parquet").is_file():
             continue
         try:
-            layouts.append(_layout(Path(r["run_dir"])))
+            layouts.append(layout_file.of_run(Path(r["run_dir"]))[0])
         except (OSError, ConfigError):  # no config.yaml, or one this version no longer reads
             continue
         runs.append(r)

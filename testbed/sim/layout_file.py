@@ -52,3 +52,20 @@ def read(path: Path) -> tuple[Layout, list[Placed]]:
                     starts=[Pose2D(**s) for s in d["starts"]])
     models = [Placed(m["path"], m["x"], m["y"], m["yaw"], tuple(m["footprint"])) for m in d["models"]]
     return layout, models
+
+
+def of_run(run_dir: Path, cfg=None) -> tuple[Layout, list]:
+    """A run's layout and its placed models: its layout.json, or for a run made before the
+    file, regenerated from the run's config (cfg, else its config.yaml) and seed exactly as the
+    episode made it (the models then as the config names them)."""
+    if (Path(run_dir) / LAYOUT_FILE).exists():
+        return read(Path(run_dir) / LAYOUT_FILE)
+    if cfg is None:
+        from testbed import config
+
+        cfg = config.validate(config.read_yaml(Path(run_dir) / "config.yaml"))
+    from testbed.sim import layout as layout_mod
+    from testbed.sim.seeds import Seeds
+
+    world_rng = Seeds.split(cfg.run.seed, cfg.run.robots).world
+    return layout_mod.generate(cfg.world, cfg.run.robots, world_rng), list(cfg.world.models)

@@ -46,17 +46,6 @@ def _columns(path: Path) -> dict[str, np.ndarray]:
     return {name: np.asarray(t.column(name).to_numpy(zero_copy_only=False)) for name in t.schema.names}
 
 
-def _layout(run_dir: Path, cfg):
-    """layout.json, or for a run made before it, the layout regenerated from the run's seed."""
-    if (run_dir / layout_file.LAYOUT_FILE).exists():
-        return layout_file.read(run_dir / layout_file.LAYOUT_FILE)
-    from testbed.sim.seeds import Seeds
-    from testbed.sim import layout as layout_mod
-
-    seeds = Seeds.split(cfg.run.seed, cfg.run.robots)
-    return layout_mod.generate(cfg.world, cfg.run.robots, seeds.world), list(cfg.world.models)
-
-
 @dataclass
 class RunTables:
     dir: Path
@@ -79,7 +68,7 @@ class RunTables:
 
         run_dir = Path(run_dir)
         cfg = config.validate(config.read_yaml(run_dir / "config.yaml"))
-        layout, models = _layout(run_dir, cfg)
+        layout, models = layout_file.of_run(run_dir, cfg)
         return cls(run_dir, cfg, layout, models, _columns(run_dir / "trace.parquet"),
                    _columns(run_dir / "entities.parquet"), _columns(run_dir / "packets.parquet"))
 
