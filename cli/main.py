@@ -43,25 +43,6 @@ def load_config(world: str, config_files, overrides, **run):
     return config.load(world, list(config_files), list(overrides), **run)
 
 
-def progress_bar(max_steps: int, label: str):
-    """On a terminal, a bar of targets delivered with the step beside it, left on screen at the
-    end; nothing otherwise. Returns (callback, close)."""
-    from testbed import progress as pg
-
-    if not pg.on_terminal():
-        return None, lambda: None
-    bars = []
-
-    def update(step, delivered, targets):
-        if not bars:   # the number of targets is known once the world is built
-            bars.append(pg.new_bar(total=targets, desc=label, unit="target"))
-        bars[0].n = delivered
-        bars[0].set_postfix_str(pg.run_postfix(step, max_steps), refresh=False)
-        bars[0].refresh()
-
-    return update, lambda: bars and bars[0].close()
-
-
 SUMMARY_KEYS = ["world", "mode", "perception", "robots", "seed", "completed", "steps", "targets_delivered",
                 "targets_total", "distance_m", "comm_bits", "comm_latency_steps", "comm_dropped", "comm_lost",
                 "ate_ekf_m", "ate_dead_reckoning_m", "ate_odom_m", "wall_s"]
@@ -191,7 +172,9 @@ def run(world, mode, robots, seed, max_steps, perception, overrides, config_file
     stamp = _dt.datetime.now().strftime("%Y%m%d-%H%M%S")
     mode_tag = cfg.run.mode.rsplit(":", 1)[-1]   # package.module:Class -> Class: no colon in the folder
     out = Path(out or f"runs/{cfg.world.name}-{mode_tag}-{stamp}")
-    update, close = progress_bar(cfg.run.max_steps, f"{cfg.world.name}/{cfg.run.mode}")
+    from testbed.progress import episode_bar
+
+    update, close = episode_bar(cfg.run.max_steps, f"{cfg.world.name}/{cfg.run.mode}")
     try:
         metrics = run_to_dir(cfg, out, progress=update, plot=not no_plot, record=record)
     finally:

@@ -29,6 +29,23 @@ def run_postfix(step: int, max_steps: int) -> str:
     return f"step {step}/{max_steps}"
 
 
+def episode_bar(max_steps: int, label: str):
+    """On a terminal, a bar of targets delivered with the step beside it, left on screen at the
+    end; nothing otherwise. Returns (callback, close)."""
+    if not on_terminal():
+        return None, lambda: None
+    bars = []
+
+    def update(step, delivered, targets):
+        if not bars:   # the number of targets is known once the world is built
+            bars.append(new_bar(total=targets, desc=label, unit="target"))
+        bars[0].n = delivered
+        bars[0].set_postfix_str(run_postfix(step, max_steps), refresh=False)
+        bars[0].refresh()
+
+    return update, lambda: bars and bars[0].close()
+
+
 def short_name(run_id: str) -> str:
     """A sweep run's readable part: grid values and seed, without the hash."""
     return run_id.rsplit("_", 1)[0]
