@@ -190,6 +190,8 @@ class Episode:
             if not a.alive:
                 continue
             frame = pipe.observe(t, a)
+            if self.edge_front_end is not None and hasattr(self.edge_front_end, "start"):
+                self.edge_front_end.start(frame)   # edges begin beside the next robot's frame
             seen = frame.seen
             a.pose, a.cov = seen.pose, seen.cov
             if self.observer:

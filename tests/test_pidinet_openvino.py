@@ -47,3 +47,25 @@ def test_without_openvino_auto_is_torch_and_openvino_is_refused(monkeypatch):
     assert resolve_backend("auto", "float32") == "torch"
     with pytest.raises(ConfigError, match="not installed"):
         resolve_backend("openvino", "float32")
+
+
+@needs_openvino
+def test_frames_started_in_the_background_give_the_batch_bits():
+    """The episode starts each robot's edges as its frame is observed: the probabilities are
+    bit for bit the whole batch's, in the frames' order, frames not started included."""
+    from types import SimpleNamespace
+
+    from testbed import config
+    from testbed.perception.edge_frontends import PidinetEdges
+
+    frames = [SimpleNamespace(seen=SimpleNamespace(rgb=img)) for img in _scenes(5, 96, 128)]
+    overlapped = PidinetEdges(config.load("small"), None)
+    batched = PidinetEdges(config.load("small", overrides=["perception.edge_overlap=false"]), None)
+    assert overlapped.overlap and not batched.overlap
+    for f in frames[:3]:
+        overlapped.start(f)
+    got = overlapped.predict(frames)
+    want = batched.predict(frames)
+    assert all(np.array_equal(a, b) for a, b in zip(got, want))
+    assert not any(np.array_equal(got[0], g) for g in got[1:])   # the frames' own maps, in order
+    assert overlapped.predict(frames[3:]) and not overlapped._started   # nothing left over

@@ -1,8 +1,13 @@
 """Edge front ends: one camera round's edge probabilities, one HxW float map per robot's frame.
 Each is a class built as Cls(cfg, K) with predict(frames) -> list[np.ndarray], frames being
-pipeline.Frame objects (the render in .image, the noisy view in .seen). Named in
+pipeline.Frame objects (the render in .image, the noisy view in .seen). A front end may also
+have start(frame): the episode calls it as soon as a robot's frame is observed, so that the
+edges can be computed beside the next robot's frame; predict() then collects them. Named in
 testbed.plugins.EDGES; perception.edge_front_end picks one."""
 from __future__ import annotations
+
+import os
+from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 
@@ -31,9 +36,27 @@ class CannyEdges:
         return [canny_edges(f.seen.rgb) for f in frames]
 
 
+_worker: tuple[int, ThreadPoolExecutor] | None = None   # (the process id it belongs to, the pool)
+
+
+def _edge_worker() -> ThreadPoolExecutor:
+    """One background thread per process for edge inference: OpenVINO releases the GIL while
+    it infers, so the episode's own thread meanwhile renders and registers the next frames.
+    One thread keeps inferences in order and never runs two at once on the compiled model.
+    A forked child (sweeps, the scaling table) makes its own: the parent's thread is not in it."""
+    global _worker
+    if _worker is None or _worker[0] != os.getpid():
+        _worker = (os.getpid(), ThreadPoolExecutor(1, thread_name_prefix="edges"))
+    return _worker[1]
+
+
 class PidinetEdges:
-    """PiDiNet (perception.edge_model) on every robot's noisy RGB at once. Built with the
-    episode: loading torch and the weights costs seconds, once, not a camera frame's cost."""
+    """PiDiNet (perception.edge_model) on every robot's noisy RGB. Built with the episode:
+    loading torch and the weights costs seconds, once, not a camera frame's cost.
+
+    With perception.edge_overlap and the OpenVINO backend, start(frame) infers a frame in the
+    background while the episode goes on with the next robot's; its probabilities are the
+    same bits as a batch's (OpenVINO computes each image of a batch on its own)."""
 
     def __init__(self, cfg, K):
         from testbed.perception.pidinet import EdgeDetector
@@ -41,9 +64,21 @@ class PidinetEdges:
         p = cfg.perception
         self.net = EdgeDetector(p.edge_model, threads=cfg.run.threads, precision=p.edge_precision,
                                 backend=p.edge_backend)
+        self.overlap = p.edge_overlap and self.net.backend == "openvino"
+        self._started: dict[int, tuple[object, object]] = {}   # id(frame) -> (frame, its future)
+
+    def start(self, frame) -> None:
+        if self.overlap:
+            self._started[id(frame)] = (frame, _edge_worker().submit(self.net.predict, frame.seen.rgb[None]))
 
     def predict(self, frames) -> list[np.ndarray]:
-        return list(self.net.predict(np.stack([f.seen.rgb for f in frames])))
+        started, self._started = self._started, {}
+        if not self.overlap:
+            return list(self.net.predict(np.stack([f.seen.rgb for f in frames])))
+        rest = [f for f in frames if id(f) not in started]
+        rest_probs = _edge_worker().submit(self.net.predict, np.stack([f.seen.rgb for f in rest])) if rest else None
+        probs = iter(rest_probs.result() if rest else ())
+        return [started[id(f)][1].result()[0] if id(f) in started else next(probs) for f in frames]
 
 
 def default_front_end(cfg) -> str:

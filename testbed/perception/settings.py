@@ -19,6 +19,8 @@ class PerceptionConfig(Section):
         "auto", description="what runs float32 PiDiNet on the CPU: auto takes OpenVINO where it is "
         "installed (probabilities within 1e-6 of torch; on shared cores its single images no longer stall "
         "on torch's spinning threads), else torch; bfloat16 always runs in torch")
+    edge_overlap: bool = Field(True, description="infer each robot's edges in a background thread beside "
+                               "the next robot's frame (OpenVINO backend only; same results, uses a second core)")
     edge_threshold: float = Field(0.5, gt=0, lt=1)
     edge_grid: int = Field(256, ge=8, description="edge mask is edge_grid x edge_grid bits")
     edge_cell_m: float = Field(0.05, gt=0, description="bird's-eye cell size of the edge mask")
