@@ -127,3 +127,7 @@ def check_run(cfg: Config, out: str | Path) -> None:
         from testbed.perception.pidinet import require_bfloat16
 
         require_bfloat16()
+    if cfg.perception.edge_backend in ("openvino", "cuda"):   # auto and torch always run
+        from testbed.perception.pidinet import resolve_backend, resolve_precision
+
+        resolve_backend(cfg.perception.edge_backend, resolve_precision(cfg.perception.edge_precision))

@@ -288,3 +288,15 @@ def test_a_short_team_key_in_the_environment_is_refused_before_writing(inputs, n
     err = capsys.readouterr().err.strip().splitlines()
     assert exit_.value.code == 2 and len(err) == 1 and "TESTBED_TEAM_KEY" in err[0]
     assert _tree(inputs.tmp) == before
+
+
+def test_edges_on_a_missing_gpu_are_refused_before_writing(inputs, no_episode, capsys, monkeypatch):
+    import torch
+
+    monkeypatch.setattr(torch.cuda, "is_available", lambda: False)
+    before = _tree(inputs.tmp)
+    with pytest.raises(SystemExit) as exit_:
+        main(["run", "small", "--set", "perception.edge_backend=cuda", "--out", inputs.out])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert exit_.value.code == 2 and len(err) == 1 and "no CUDA device" in err[0]
+    assert _tree(inputs.tmp) == before

@@ -69,3 +69,24 @@ def test_frames_started_in_the_background_give_the_batch_bits():
     assert all(np.array_equal(a, b) for a, b in zip(got, want))
     assert not any(np.array_equal(got[0], g) for g in got[1:])   # the frames' own maps, in order
     assert overlapped.predict(frames[3:]) and not overlapped._started   # nothing left over
+
+
+def test_cuda_without_a_device_is_refused_in_one_line(monkeypatch):
+    import torch
+
+    monkeypatch.setattr(torch.cuda, "is_available", lambda: False)
+    with pytest.raises(ConfigError, match="no CUDA device"):
+        resolve_backend("cuda", "float32")
+    assert resolve_backend("auto", "float32") in ("openvino", "torch")   # auto never picks the GPU
+
+
+def test_cpu_detectors_say_they_run_on_the_cpu():
+    assert str(EdgeDetector("tiny", backend="torch").device) == "cpu"
+
+
+@pytest.mark.skipif(not __import__("torch").cuda.is_available(), reason="no CUDA device")
+def test_cuda_matches_float32_torch_on_the_cpu():
+    gpu, cpu = EdgeDetector("tiny", backend="cuda"), EdgeDetector("tiny", threads=1, backend="torch")
+    assert (gpu.backend, str(gpu.device)) == ("cuda", "cuda")
+    rgb = _scenes(6, 96, 128)
+    assert np.abs(gpu.predict(rgb) - cpu.predict(rgb)).max() < 1e-5

@@ -266,6 +266,7 @@ def run_perception_bench(world: str = "warehouse", robots: int = 6, poses: int =
                      "camera": f"{K.width}x{K.height}", "edge_input": f"{edge_size}x{edge_size}",
                      "edge_model": cfg.perception.edge_model, "edge_precision": edges.precision,
                      "edge_precision_other": other, "edge_backend": edges.backend,
+                     "edge_device": str(edges.device),
                      "edge_backend_other": backend_other, "torch_threads": cfg.run.threads,
                      "load_average": [load_start, os.getloadavg()[0]], "cpus": os.cpu_count()},
         "stages": {name: {k: _stats(v) for k, v in t.items()} for name, t in times.items()},
@@ -281,7 +282,7 @@ def format_perception_bench(r: dict) -> str:
 
     lines = [f"perception cost per image: {s['world']}, {n} robots x {s['poses']} pose sets, {s['repeats']} repeats, "
              f"camera {s['camera']}, PiDiNet {s['edge_model']} (converted, {s['edge_precision']}, "
-             f"{s.get('edge_backend', 'torch')}), "
+             f"{s.get('edge_backend', 'torch')} on {s.get('edge_device', 'cpu')}), "
              f"torch threads {s['torch_threads']}",
              f"load average {s['load_average'][0]:.1f} at start, {s['load_average'][1]:.1f} at end, "
              f"on {s['cpus']} CPUs (other processes slow every figure)",

@@ -413,7 +413,7 @@ def _keep_activation_pages() -> None:
 
 
 PRECISIONS = ("float32", "bfloat16", "auto")
-BACKENDS = ("auto", "torch", "openvino")
+BACKENDS = ("auto", "torch", "openvino", "cuda")
 _said_auto = False
 
 
@@ -471,8 +471,8 @@ def require_bfloat16() -> None:
 
 def resolve_backend(backend: str, precision: str) -> str:
     """What runs the network: "openvino" for float32 where the openvino package imports and
-    `backend` is auto or openvino, else "torch". An explicit openvino that cannot run (not
-    installed, or bfloat16) is a ConfigError (one line)."""
+    `backend` is auto or openvino, "cuda" when asked for, else "torch". An explicit openvino or
+    cuda that cannot run (not installed, bfloat16, no device) is a ConfigError (one line)."""
     from testbed.config import ConfigError
     from testbed.perception.pidinet_openvino import openvino_available
 
@@ -480,6 +480,10 @@ def resolve_backend(backend: str, precision: str) -> str:
         raise ValueError(f"edge backend must be one of {', '.join(BACKENDS)}, not {backend!r}")
     if backend == "torch":
         return "torch"
+    if backend == "cuda":
+        if not torch.cuda.is_available():
+            raise ConfigError("perception.edge_backend=cuda: torch sees no CUDA device; use edge_backend=auto")
+        return "cuda"
     if backend == "openvino":
         if precision != "float32":
             raise ConfigError(f"perception.edge_backend=openvino runs float32 only, not {precision}; "
@@ -498,8 +502,9 @@ CHUNK_PIXELS = 256 * 256
 
 
 class EdgeDetector:
-    """Batched CPU edge detection with a converted (plain-conv) PiDiNet: through OpenVINO
-    (perception/pidinet_openvino.py) or torch's `fused_edges`, as `backend` says.
+    """Batched edge detection with a converted (plain-conv) PiDiNet: through OpenVINO
+    (perception/pidinet_openvino.py), torch's `fused_edges` on the CPU or torch on a CUDA GPU,
+    as `backend` says.
 
     weights: None (the shipped testbed/data weights for `variant`), a path, or a state_dict.
     threads: with 1, torch's process-wide thread count is set to 1 (and kept). With more, a
@@ -510,8 +515,9 @@ class EdgeDetector:
     precision: "float32", "bfloat16" (weights and activations; the probabilities differ from
     float32's by about 0.01), or "auto": bfloat16 where the CPU computes it
     natively (oneDNN on AVX512-BF16 or AMX), else float32. `self.precision` says which it is.
-    backend: "auto" (OpenVINO for float32 where installed, else torch), "torch" or "openvino";
-    `self.backend` says which runs. OpenVINO compiles the network for each new image size on
+    backend: "auto" (OpenVINO for float32 where installed, else torch), "torch", "openvino" or
+    "cuda" (a whole batch in one pass on the GPU); `self.backend` says which runs and
+    `self.device` where. OpenVINO compiles the network for each new image size on
     first use (seconds) and runs a batch with `threads` threads of its own.
     """
 
@@ -522,9 +528,12 @@ class EdgeDetector:
         model.load_state_dict(state, strict=True)
         self.precision = resolve_precision(precision)
         self.dtype = torch.bfloat16 if self.precision == "bfloat16" else torch.float32
-        self.model = model.convert().eval().to(self.dtype).to(memory_format=torch.channels_last)
         self.threads = threads
         self.backend = resolve_backend(backend, self.precision)
+        self.device = torch.device("cuda" if self.backend == "cuda" else "cpu")
+        self.model = model.convert().eval().to(self.dtype).to(memory_format=torch.channels_last)
+        if self.backend == "cuda":
+            self.model = self.model.to(self.device)
         self._openvino = None
         if self.backend == "openvino":
             from testbed.perception.pidinet_openvino import OpenVinoEdges
@@ -548,6 +557,9 @@ class EdgeDetector:
             x = rgb.transpose(0, 3, 1, 2).astype(np.float32) * self._scale.numpy() - self._offset.numpy()
             out[:] = self._openvino.fused(x)[:, 0]
             return out
+        if self.backend == "cuda":
+            out[:] = self._run_cuda(rgb)
+            return out
         _use_torch_threads(self.threads)
         workers = min(self.threads, len(rgb))
         if workers <= 1:
@@ -561,6 +573,15 @@ class EdgeDetector:
                   for p in parts]:
             f.result()
         return out
+
+    def _run_cuda(self, rgb: np.ndarray) -> np.ndarray:
+        """The whole batch on the GPU in one pass, through the module's own forward (the fused
+        oneDNN calls are CPU only); TF32 off, so that float32 means float32 as on the CPU."""
+        scale, offset = self._scale.to(self.device), self._offset.to(self.device)
+        with torch.inference_mode(), torch.backends.cudnn.flags(enabled=True, allow_tf32=False):
+            x = torch.from_numpy(rgb).to(self.device).permute(0, 3, 1, 2).float()
+            x = (x * scale - offset).to(self.dtype).contiguous(memory_format=torch.channels_last)
+            return self.model(x)[-1][:, 0].float().cpu().numpy()
 
     def _run(self, rgb: np.ndarray, out: np.ndarray) -> None:
         """Edge probabilities of `rgb` into `out`, CHUNK_PIXELS at a time, on this thread."""

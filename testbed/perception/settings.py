@@ -15,10 +15,10 @@ class PerceptionConfig(Section):
         "AVX512-BF16 and scores 0.004 lower ODS; auto picks it where native. Results depend on it")
     edge_front_end: str = Field("", description="edge front end: pidinet, canny, ideal or package.module:Class; "
                                 "empty: ideal with ideal perception, else canny or pidinet by edge_model")
-    edge_backend: Literal["auto", "torch", "openvino"] = Field(
-        "auto", description="what runs float32 PiDiNet on the CPU: auto takes OpenVINO where it is "
+    edge_backend: Literal["auto", "torch", "openvino", "cuda"] = Field(
+        "auto", description="what runs PiDiNet: auto takes OpenVINO on the CPU for float32 where it is "
         "installed (probabilities within 1e-6 of torch; on shared cores its single images no longer stall "
-        "on torch's spinning threads), else torch; bfloat16 always runs in torch")
+        "on torch's spinning threads), else torch; cuda: torch on the GPU, the team's frames in one batch")
     edge_overlap: bool = Field(True, description="infer each robot's edges in a background thread beside "
                                "the next robot's frame (OpenVINO backend only; same results, uses a second core)")
     edge_threshold: float = Field(0.5, gt=0, lt=1)
