@@ -332,3 +332,13 @@ def test_turning_adds_heading_variance_per_radian():
             turn.odom_tick((0.0, 0.0, 2 * np.pi / ticks), Q)
         extra = turn.cov[2, 2] - base.cov[2, 2]
         assert abs(extra - 0.005 ** 2 * 2 * np.pi) < 1e-9
+
+
+def test_first_in_each_cell_is_numpys_unique_along_rows():
+    from testbed.estimation.icp import first_in_each_cell
+
+    rng = np.random.default_rng(3)
+    for n, span in ((2500, 40), (50, 3), (1, 5)):
+        keys = rng.integers(-span, span, (n, 2)).astype(np.int64)
+        assert np.array_equal(first_in_each_cell(keys), np.unique(keys, axis=0, return_index=True)[1])
+    assert len(first_in_each_cell(np.zeros((0, 2), np.int64))) == 0

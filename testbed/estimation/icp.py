@@ -57,12 +57,20 @@ def _rot2(theta: float) -> np.ndarray:
     return np.array([[c, -s], [s, c]])
 
 
+def first_in_each_cell(keys: np.ndarray) -> np.ndarray:
+    """Index of the first row of each distinct (i, j) cell key, cells in lexicographic order:
+    np.unique(keys, axis=0, return_index=True)[1], with the two columns packed into one int64
+    key (np.unique along an axis sorts rows as records, about 10x slower)."""
+    if not len(keys):
+        return np.zeros(0, np.int64)
+    i, j = keys[:, 0] - keys[:, 0].min(), keys[:, 1] - keys[:, 1].min()
+    return np.unique(i * (j.max() + 1) + j, return_index=True)[1]
+
+
 def surface_normals(points_xy: np.ndarray, voxel: float, k: int):
     """Horizontal surface normals of a cloud (one per occupied voxel) and how line-like each
     neighbourhood is (0: a blob, 1: a straight wall). None if too few points."""
-    keys = np.floor(points_xy / voxel).astype(np.int64)
-    _, idx = np.unique(keys, axis=0, return_index=True)
-    p = points_xy[idx]
+    p = points_xy[first_in_each_cell(np.floor(points_xy / voxel).astype(np.int64))]
     if len(p) <= k:
         return None
     _, nb = cKDTree(p).query(p, k=k)
