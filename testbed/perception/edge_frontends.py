@@ -7,6 +7,7 @@ testbed.plugins.EDGES; perception.edge_front_end picks one."""
 from __future__ import annotations
 
 import os
+from collections.abc import Sequence
 from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
@@ -71,14 +72,39 @@ class PidinetEdges:
         if self.overlap:
             self._started[id(frame)] = (frame, _edge_worker().submit(self.net.predict, frame.seen.rgb[None]))
 
-    def predict(self, frames) -> list[np.ndarray]:
+    def predict(self, frames) -> Sequence[np.ndarray]:
         started, self._started = self._started, {}
         if not self.overlap:
             return list(self.net.predict(np.stack([f.seen.rgb for f in frames])))
         rest = [f for f in frames if id(f) not in started]
-        rest_probs = _edge_worker().submit(self.net.predict, np.stack([f.seen.rgb for f in rest])) if rest else None
-        probs = iter(rest_probs.result() if rest else ())
-        return [started[id(f)][1].result()[0] if id(f) in started else next(probs) for f in frames]
+        batch = _edge_worker().submit(self.net.predict, np.stack([f.seen.rgb for f in rest])) if rest else None
+        parts, k = [], 0
+        for f in frames:
+            if id(f) in started:
+                parts.append((started[id(f)][1], 0))
+            else:
+                parts.append((batch, k))
+                k += 1
+        return Arriving(parts)
+
+
+class Arriving(Sequence):
+    """Edge probabilities still inferring in the background, in the frames' order: an item
+    waits for its own frame only, so that the caller works on the first robots' edges while
+    the last robot's are computed. (A profiler stage around predict() then sees none of the
+    wait: it falls in whatever stage first reads a late frame's edges.)"""
+
+    def __init__(self, parts):
+        self._parts = parts   # per frame: (the future of its batch, its index in that batch)
+
+    def __len__(self) -> int:
+        return len(self._parts)
+
+    def __getitem__(self, i):
+        if isinstance(i, slice):
+            return [self[j] for j in range(*i.indices(len(self)))]
+        future, k = self._parts[i]
+        return future.result()[k]
 
 
 def default_front_end(cfg) -> str:

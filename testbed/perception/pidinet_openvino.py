@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import functools
 import hashlib
+import threading
 import warnings
 
 import numpy as np
@@ -82,6 +83,11 @@ class OpenVinoEdges:
     def __init__(self, net: nn.Module, threads: int = 1):
         self.threads = threads
         self._model = _compile(net, threads)
+        # an infer request of its own (detectors share the compiled model), one call at a time
+        self._request = self._model.create_infer_request()
+        self._lock = threading.Lock()
 
     def fused(self, x: np.ndarray) -> np.ndarray:
-        return self._model(np.ascontiguousarray(x, dtype=np.float32))[self._model.output(0)]
+        with self._lock:
+            self._request.infer({0: np.ascontiguousarray(x, dtype=np.float32)})
+            return self._request.get_output_tensor(0).data.copy()
