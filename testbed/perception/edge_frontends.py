@@ -1,8 +1,8 @@
 """Edge front ends: one camera round's edge probabilities, one HxW float map per robot's frame.
-Each is a class built as Cls(cfg, K) with predict(frames) -> list[np.ndarray], frames being
+Each is a class built as Cls(cfg, K) with predict(frames) -> a sequence of np.ndarray, frames being
 pipeline.Frame objects (the render in .image, the noisy view in .seen). A front end may also
 have start(frame): the episode calls it as soon as a robot's frame is observed, so that the
-edges can be computed beside the next robot's frame; predict() then collects them. Named in
+edges can be computed beside the next robot's frame; predict() then returns them. Named in
 testbed.plugins.EDGES; perception.edge_front_end picks one."""
 from __future__ import annotations
 
