@@ -49,10 +49,11 @@ class SparseAnchors:
 
     def extract(self, depth: np.ndarray, K: Intrinsics, pose: tuple[float, float, float],
                 cam_x: float, cam_z: float, stride: int = 1,
-                levelling: Levelling | None = None) -> tuple[np.ndarray, np.ndarray]:
+                levelling: Levelling | None = None, points=None) -> tuple[np.ndarray, np.ndarray]:
         """Anchors (N x 3 float64, estimated world frame) and their confidences (N,).
-        levelling: this frame's (from self.levelling), when the caller has it already."""
-        p_world, rng = self._points(depth, K, pose, cam_x, cam_z, stride, levelling)
+        levelling: this frame's (from self.levelling), when the caller has it already; points:
+        self.robot_points of the same depth, stride and mount, likewise."""
+        p_world, rng = self._points(depth, K, pose, cam_x, cam_z, stride, levelling, points)
         if len(p_world) == 0:
             return np.zeros((0, 3)), np.zeros(0)
         pts, rng_mean, count = self._voxelise(p_world, rng)
@@ -65,12 +66,14 @@ class SparseAnchors:
     # ------------------------------------------------------------------ steps
 
     def levelling(self, depth: np.ndarray, K: Intrinsics, cam_x: float, cam_z: float,
-                  stride: int = 1) -> Levelling | None:
+                  stride: int = 1, points=None) -> Levelling | None:
         """The floor levelling of this frame's cloud (sensors/floor_plane.py), for extract and
-        for the frame's edges (perception/edges.py: edge_bev), which see too little floor."""
-        return floor_levelling(self._robot_points(depth, K, cam_x, cam_z, stride)[0])
+        for the frame's edges (perception/edges.py: edge_bev), which see too little floor.
+        points: self.robot_points of the same arguments, when the caller has them already."""
+        p_robot = (points or self.robot_points(depth, K, cam_x, cam_z, stride))[0]
+        return floor_levelling(p_robot)
 
-    def _robot_points(self, depth, K, cam_x, cam_z, stride):
+    def robot_points(self, depth, K, cam_x, cam_z, stride):
         """Valid points within range in the robot frame, and their range from the camera."""
         p_cam = depth_to_points_optical(np.asarray(depth), K, stride)
         rng = np.linalg.norm(p_cam, axis=1)
@@ -79,10 +82,10 @@ class SparseAnchors:
         T = T_robot_camera(cam_x, cam_z)
         return p_cam @ T[:3, :3].T + T[:3, 3], rng
 
-    def _points(self, depth, K, pose, cam_x, cam_z, stride, levelling=None):
+    def _points(self, depth, K, pose, cam_x, cam_z, stride, levelling=None, points=None):
         """Valid points in the estimated world frame, levelled on the floor, and their range
         from the camera."""
-        p_robot, rng = self._robot_points(depth, K, cam_x, cam_z, stride)
+        p_robot, rng = points or self.robot_points(depth, K, cam_x, cam_z, stride)
         if levelling is None:
             levelling = floor_levelling(p_robot)
         p_robot = apply_levelling(p_robot, levelling)
