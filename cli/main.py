@@ -343,12 +343,15 @@ def report(dirs, out):
 @click.option("--bounds", is_flag=True,
               help="also run the oracle (perfect channel) and none (no radio) modes on the same seeds")
 @click.option("--allow-other-code", is_flag=True, help="resume a folder whose finished runs other code made")
-def reproduce(out, workers, seeds, perception, bounds, allow_other_code):
+@click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE",
+              help="set a config key on every run, e.g. --set channel.backend=ns3 (repeatable; "
+                   "not mode, robots, seed or perception.mode)")
+def reproduce(out, workers, seeds, perception, bounds, allow_other_code, overrides):
     """Run the paper's comparison (warehouse, 4 and 6 robots, semantic vs raw) and report it."""
     from testbed.experiments.reproduce import reproduce as run_paper
 
     summary, page, table = run_paper(out, workers=workers, seeds=seeds, perception=perception,
-                                     allow_other_code=allow_other_code, bounds=bounds)
+                                     allow_other_code=allow_other_code, bounds=bounds, overrides=overrides)
     print_sweep(summary)
     click.echo(f"  report   {page}\n\n{table}")
 
