@@ -168,15 +168,22 @@ class Ns3Channel:
         for i in range(self.n):
             self.bridge.Place(i, float(p[i, 0]), float(p[i, 1]), float(p[i, 2]) if p.shape[1] > 2 else ANTENNA_Z_M)
 
+    def begin_step(self, step: int, positions) -> None:
+        """Play ns-3 to the end of the previous step and put every node where its robot is now,
+        so that whatever is on the air this step (frames still queued from earlier steps too)
+        travels between current positions. Once per step, before the step's sends."""
+        self._run_to(step - 1)
+        if positions is not None:
+            self.place(positions)
+        self._placed_step = step
+
     def send(self, step: int, sender: int, packet: bytes, positions=None) -> Ns3Record:
         """Queue a packet for the sender's socket this step; deliver hands it over and fills
-        in its outcomes. positions: the robots' true positions (nodes stay where they were
+        in its outcomes. positions: the robots' true positions, used at the step's first
+        packet unless begin_step placed the nodes already (nodes stay where they were
         without)."""
         if self._placed_step != step:          # the step's first packet
-            self._run_to(step - 1)
-            if positions is not None:
-                self.place(positions)
-            self._placed_step = step
+            self.begin_step(step, positions)
         rec = Ns3Record(self.sent, step, sender, packet_kind(packet), 8 * len(packet), -1,
                         fragment=len(packet) > 1 and packet[1] == TYPE_FRAGMENT)
         self.records.append(rec)

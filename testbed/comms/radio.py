@@ -63,6 +63,8 @@ class Radio:
         for robot, posted, why in sched.drops_since(self._seen_drops):
             self.log.drop(step, robot, posted, why)
         self._seen_drops = sched.drops
+        if hasattr(self.channel, "begin_step"):   # ns-3: every node placed, sends or not
+            self.channel.begin_step(step, positions)
         for (robot, packet), posted in zip(sched.schedule(step), sched.sent_tags):
             self._on_air.append((posted, self.channel.send(step, robot, packet, positions)))
             self.bits_sent += 8 * len(packet)
