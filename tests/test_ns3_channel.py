@@ -11,6 +11,7 @@ from testbed.comms import ns3_channel
 from testbed.comms.codec import encode
 from testbed.comms.messages import Claim, EdgeMask, Header, Heartbeat, SemanticUpdate, StatusChange
 from testbed.comms.ns3_channel import access_category, available, scheduler_config
+from testbed.comms.ns3_obstacles import blocking_rects, crossings
 from testbed.benchmarks.ns3_saturation import saturate
 from testbed.comms.settings import ChannelConfig
 from testbed.errors import ConfigError
@@ -122,3 +123,55 @@ def test_priorities_reach_their_edca_queues():
     queued = {ac: ch.queued_frames(0, ac) for ac in ns3_channel.AC_INDEX}
     assert queued["AC_VI"] == queued["AC_BE"] == 0
     assert queued["AC_VO"] >= 2 and queued["AC_BK"] >= 2
+
+
+def test_crossings_count_the_rectangles_between_each_pair():
+    rects = np.array([[1, -1, 2, 1], [3, -1, 4, 1]], float)
+    p = np.array([[0, 0], [5, 0], [0, 5], [1.5, 0.5]])
+    c = crossings(p, rects)
+    assert (c == c.T).all() and (np.diag(c) == 0).all()
+    assert c[0, 1] == 2            # through both
+    assert c[0, 2] == 0            # beside them
+    assert c[0, 3] == 1            # ends inside the first
+    assert c[1, 2] == 1            # touches the second's corner (4, 1)
+    vertical = crossings(np.array([[1.5, -3], [1.5, 3], [2.5, -3], [2.5, 3]]), rects)   # dx = 0
+    assert vertical[0, 1] == 1 and vertical[2, 3] == 0
+
+
+def test_only_boxes_above_the_antennas_block():
+    from testbed.config import Box
+    boxes = [Box(x=0, y=0, sx=2, sy=1, height=2.0, kind="shelf"), Box(x=5, y=0, sx=1, sy=1, height=0.2, kind="pallet")]
+    assert blocking_rects(boxes, 0.3).tolist() == [[-1.0, -0.5, 1.0, 0.5]]
+    assert blocking_rects([], 0.3).shape == (0, 4)
+
+
+@needs_ns3
+def test_a_link_through_a_shelf_loses_more_than_one_in_the_open():
+    from testbed.config import Box
+    shelf = Box(x=0, y=0, sx=1, sy=4, height=2.0, kind="shelf")     # between robots 0 and 1 only
+    cfg = ChannelConfig(backend="ns3", ns3_obstacle_loss_db=6.9)
+    ch = ns3_channel.Ns3Channel(cfg, 4, np.random.default_rng(0), 1.0, obstacles=[shelf])
+    ch.begin_step(1, [[-3, 0], [3, 0], [-3, 10], [3, 10]])        # two pairs 6 m apart, one through it
+    blocked, open_air = ch.bridge.RxPowerDbm(0, 1, 16.0), ch.bridge.RxPowerDbm(2, 3, 16.0)
+    assert blocked == pytest.approx(open_air - 6.9)
+    ch.begin_step(2, [[-3, 0], [3, 0], [-3, 10], [3, 10.5]])       # nothing changed between 0 and 1
+    assert ch.bridge.RxPowerDbm(1, 0, 16.0) == pytest.approx(blocked)
+    ch.begin_step(3, [[-3, 6], [3, 6], [-3, 10], [3, 10]])        # 0 and 1 moved past the shelf
+    assert ch.bridge.RxPowerDbm(0, 1, 16.0) == pytest.approx(open_air)
+
+
+@needs_ns3
+def test_obstacle_loss_off_builds_the_channel_as_before():
+    ch = ns3_channel.Ns3Channel(ChannelConfig(backend="ns3"), 2, np.random.default_rng(0), 1.0,
+                                obstacles=[])
+    assert ch._rects is None and np.isnan(ch.bridge.RxPowerDbm(0, 1, 16.0))
+
+
+@needs_ns3
+def test_every_node_moves_at_a_step_without_sends():
+    ch = ns3_channel.Ns3Channel(ChannelConfig(backend="ns3"), 2, np.random.default_rng(0), 1.0)
+    ch.begin_step(1, [[0, 0], [1, 0]])
+    ch.deliver(1)
+    ch.begin_step(2, [[4, 2], [1, 5]])        # nobody sends this step
+    assert [float(ch.bridge.Position(i).x) for i in range(2)] == [4.0, 1.0]
+    assert [float(ch.bridge.Position(i).y) for i in range(2)] == [2.0, 5.0]

@@ -48,7 +48,8 @@ class Bridge
                double pl0Db,
                double maxDelayS,
                uint32_t seed,
-               uint32_t run)
+               uint32_t run,
+               bool obstacles)
     {
         RngSeedManager::SetSeed(seed);
         RngSeedManager::SetRun(run);
@@ -77,6 +78,23 @@ class Bridge
                                        "ReferenceDistance", DoubleValue(1.0),
                                        "ReferenceLoss", DoubleValue(pl0Db));
         Ptr<YansWifiChannel> ch = channel.Create();
+        if (obstacles)
+        {
+            // the same loss model, then a per-pair extra loss (SetObstacleLoss): chained, the
+            // losses add up in dB. The matrix model draws nothing random: streams unchanged
+            Ptr<PropagationLossModel> first;
+            if (propagation == "friis")
+                first = CreateObject<FriisPropagationLossModel>();
+            else
+                first = CreateObjectWithAttributes<LogDistancePropagationLossModel>(
+                    "Exponent", DoubleValue(exponent),
+                    "ReferenceDistance", DoubleValue(1.0),
+                    "ReferenceLoss", DoubleValue(pl0Db));
+            m_obstacles = CreateObjectWithAttributes<MatrixPropagationLossModel>("DefaultLoss", DoubleValue(0.0));
+            first->SetNext(m_obstacles);
+            ch->SetPropagationLossModel(first);
+            m_loss_probe = first;
+        }
         YansWifiPhyHelper phy;
         phy.SetChannel(ch);
         phy.Set("TxPowerStart", DoubleValue(txDbm));
@@ -126,6 +144,28 @@ class Bridge
         m_nodes.Get(i)->GetObject<MobilityModel>()->SetPosition(Vector(x, y, z));
     }
 
+    Vector Position(uint32_t i) const
+    {
+        return m_nodes.Get(i)->GetObject<MobilityModel>()->GetPosition();
+    }
+
+    // The extra loss [dB] between nodes i and j, both ways (Build with obstacles).
+    void SetObstacleLoss(uint32_t i, uint32_t j, double db)
+    {
+        m_obstacles->SetLoss(m_nodes.Get(i)->GetObject<MobilityModel>(),
+                             m_nodes.Get(j)->GetObject<MobilityModel>(), db, true);
+    }
+
+    // What node j receives of node i's transmission [dBm], by the channel's loss models
+    // (Build with obstacles; NaN without).
+    double RxPowerDbm(uint32_t i, uint32_t j, double txDbm) const
+    {
+        if (!m_loss_probe)
+            return std::nan("");
+        return m_loss_probe->CalcRxPower(txDbm, m_nodes.Get(i)->GetObject<MobilityModel>(),
+                                         m_nodes.Get(j)->GetObject<MobilityModel>());
+    }
+
     // Hand one packet to node i's socket after delayNs, at user priority prio (its EDCA
     // access category). Returns the packet's uid, which every trace below reports.
     uint64_t Send(uint32_t i, const std::string& data, uint8_t prio, int64_t delayNs)
@@ -161,6 +201,8 @@ class Bridge
   private:
     static constexpr uint16_t kPort = 9000;
     NodeContainer m_nodes;
+    Ptr<MatrixPropagationLossModel> m_obstacles;
+    Ptr<PropagationLossModel> m_loss_probe;
     NetDeviceContainer m_devices;
     std::vector<Ptr<Socket>> m_sockets;
 

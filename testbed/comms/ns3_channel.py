@@ -35,6 +35,7 @@ import numpy as np
 from testbed.comms import ns3_bridge as nb
 from testbed.comms.channel import RECORD_LOG, PacketRecord
 from testbed.comms.codec import _HEADER, _PRELUDE, TYPE_FRAGMENT, TYPE_SEMANTIC, packet_kind
+from testbed.comms.ns3_obstacles import blocking_rects, crossings
 from testbed.comms.settings import ChannelConfig
 
 PIP_HINT = "pip install 'testbed[ns3]'"
@@ -135,7 +136,9 @@ class Ns3Record(PacketRecord):
 
 class Ns3Channel:
     def __init__(self, cfg: ChannelConfig, n_robots: int, rng: np.random.Generator, step_s: float,
-                 blackouts: list[tuple[int, int]] = ()):
+                 blackouts: list[tuple[int, int]] = (), obstacles=()):
+        """obstacles: the world's static boxes (config.Box); with ns3_obstacle_loss_db > 0 each
+        one taller than the antennas that the line between two robots crosses adds that loss."""
         if step_s <= 0:
             raise ValueError("step_s must be positive")
         gbl = load()
@@ -156,7 +159,10 @@ class Ns3Channel:
         self._team = _LIVE[0]
         self.bridge = gbl.tb.Bridge()
         self.bridge.Build(n_robots, cfg.ns3_standard, cfg.ns3_rate, cfg.ns3_tx_dbm, cfg.ns3_propagation,
-                          cfg.ns3_pathloss_exponent, cfg.ns3_pl0_db, cfg.ns3_queue_delay_s, self.seed, 1)
+                          cfg.ns3_pathloss_exponent, cfg.ns3_pl0_db, cfg.ns3_queue_delay_s, self.seed, 1,
+                          cfg.ns3_obstacle_loss_db > 0)
+        self._rects = blocking_rects(obstacles, ANTENNA_Z_M) if cfg.ns3_obstacle_loss_db > 0 else None
+        self._crossings = np.zeros((n_robots, n_robots), int)    # what ns-3's matrix model holds
         self._reason_name = {}
 
     def in_blackout(self, step: int) -> bool:
@@ -167,6 +173,14 @@ class Ns3Channel:
         p = np.asarray(positions, float)
         for i in range(self.n):
             self.bridge.Place(i, float(p[i, 0]), float(p[i, 1]), float(p[i, 2]) if p.shape[1] > 2 else ANTENNA_Z_M)
+        if self._rects is not None:
+            self._set_obstacle_loss(crossings(p, self._rects))
+
+    def _set_obstacle_loss(self, count: np.ndarray) -> None:
+        """Tell ns-3 the extra loss of the pairs whose count of obstacles between them changed."""
+        for i, j in zip(*np.nonzero(np.triu(count != self._crossings, 1))):
+            self.bridge.SetObstacleLoss(int(i), int(j), float(count[i, j] * self.cfg.ns3_obstacle_loss_db))
+        self._crossings = count
 
     def begin_step(self, step: int, positions) -> None:
         """Play ns-3 to the end of the previous step and put every node where its robot is now,

@@ -18,8 +18,9 @@ from testbed.config import Config
 
 class Radio:
     def __init__(self, cfg: Config, n_robots: int, rng: np.random.Generator, fifo: bool,
-                 log_path=None):
-        """log_path: where to stream packets.parquet to (None: the log stays in memory)."""
+                 log_path=None, obstacles=()):
+        """log_path: where to stream packets.parquet to (None: the log stays in memory).
+        obstacles: the world's static boxes, for the ns-3 channel's obstacle loss."""
         self.cfg = cfg
         cc = cfg.comms
         self.key = team_key(cc.key_file) if cc.authenticate else None   # held here only, never written
@@ -31,7 +32,8 @@ class Radio:
             from testbed.comms.ns3_channel import Ns3Channel, scheduler_config
 
             sched_cfg = scheduler_config(cfg.channel, cfg.rates.step_s)
-            self.channel = Ns3Channel(cfg.channel, n_robots, rng, cfg.rates.step_s, blackouts=blackouts)
+            self.channel = Ns3Channel(cfg.channel, n_robots, rng, cfg.rates.step_s, blackouts=blackouts,
+                                       obstacles=obstacles)
         else:
             sched_cfg = cfg.channel
             channel_model = plugins.CHANNELS.get(cfg.channel.model)   # comms.channel.Channel by default

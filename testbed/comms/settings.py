@@ -56,6 +56,9 @@ class ChannelConfig(Section):
     ns3_propagation: Literal["log-distance", "friis"] = Field("log-distance", description="ns-3 propagation loss model")
     ns3_pathloss_exponent: float = Field(3.0, gt=0, le=10, description="log-distance exponent; 3 for an indoor space with obstacles")
     ns3_pl0_db: float = Field(40.05, ge=0, description="log-distance loss at 1 m [dB]; 40.05 is free space at 2.4 GHz")
+    ns3_obstacle_loss_db: float = Field(
+        0.0, ge=0, le=100, description="extra path loss per shelf, pillar or wall the line between two robots "
+        "crosses [dB]; 0 = off, as ns-3's figures were measured; 6.9 is COST 231's multi-wall model's heavy wall")
     ns3_mtu_bytes: int = Field(NS3_MTU_DEFAULT, ge=64, le=2260, description=NS3_MTU_WHY)
     ns3_queue_delay_s: float = Field(
         1.0, gt=0, description="ns-3 MAC queue MaxDelay [s]: older frames are dropped; 1 s lets a step's burst drain over the whole default step (ns-3's own default is 0.5)")

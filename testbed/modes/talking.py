@@ -15,7 +15,8 @@ class RadioMode(Mode):
 
         ep = self.ep
         log = ep.stream_dir / "packets.parquet" if ep.stream_dir else None
-        self.radio = Radio(ep.cfg, len(ep.agents), ep.seeds.channel, fifo=self.fifo, log_path=log)
+        self.radio = Radio(ep.cfg, len(ep.agents), ep.seeds.channel, fifo=self.fifo, log_path=log,
+                           obstacles=ep.layout.boxes)
         self.talkers, self.fusions = [], []
         for i in range(len(ep.agents)):
             talker, fusion = self.make_talker(i)
