@@ -124,6 +124,7 @@ def parse_args(argv: list[str]) -> argparse.Namespace:
     ap.add_argument("--backends", default=",".join(BACKENDS), help="builtin,ns3 (default both)")
     ap.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                     help="a config key set on every run (repeatable)")
+    ap.error = lambda msg: ap.exit(2, f"channels: {msg}\n")     # one line, not the usage too
     args = ap.parse_args(argv)
     try:
         args.cases, args.seeds = parse_cases(args.cases), parse_seeds(args.seeds)
