@@ -81,7 +81,8 @@ def reasons_text(reasons: Counter) -> str:
 
 def run_case(out: Path, mode: str, robots: int, backend: str, seed: int, steps: int | None,
              overrides: list[str]) -> tuple[Path, dict, float]:
-    """One episode (or the finished one already in its folder): folder, metrics, wall [s]."""
+    """One episode (or the finished one already in its folder): folder, metrics, wall [s] (the
+    episode's own, from metrics.json, for a finished one)."""
     import json
 
     from testbed import config
@@ -89,7 +90,8 @@ def run_case(out: Path, mode: str, robots: int, backend: str, seed: int, steps: 
 
     folder = out / f"{mode}{robots}_{backend}_seed{seed}"
     if (folder / "metrics.json").is_file():
-        return folder, json.loads((folder / "metrics.json").read_text()), float("nan")
+        metrics = json.loads((folder / "metrics.json").read_text())
+        return folder, metrics, float(metrics.get("wall_s", float("nan")))
     extra = [f"run.max_steps={steps}"] if steps else []
     cfg = config.load("warehouse", overrides=["perception.mode=ideal", f"channel.backend={backend}",
                                               *extra, *overrides], mode=mode, robots=robots, seed=seed)
