@@ -100,19 +100,20 @@ def run_case(out: Path, mode: str, robots: int, backend: str, seed: int, steps: 
     return folder, metrics, time.perf_counter() - t0
 
 
-HEADER = ("| mode | robots | backend | copies | delivered fraction | latency median [steps / s] "
+HEADER = ("| mode | robots | backend | seeds | copies | delivered fraction | latency median [steps / s] "
           "| latency p95 [steps / s] | lost on the channel | dropped at the queue | losses and drops by reason "
-          "| targets delivered | mission steps | wall [s] |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|")
+          "| targets delivered | mission steps | wall [s] |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
 
 
-def row(mode: str, robots: int, backend: str, runs: list[tuple[Path, dict, float]], step_s: float) -> str:
+def row(mode: str, robots: int, backend: str, seeds: list[int], runs: list[tuple[Path, dict, float]],
+        step_s: float) -> str:
     f = packet_figures([folder / "packets.parquet" for folder, _, _ in runs])
     targets = "+".join(f"{m['targets_delivered']}/{m['targets_total']}" for _, m, _ in runs)
     steps = statistics.median(m["steps"] for _, m, _ in runs)
     walls = [w for _, _, w in runs if w == w]
     wall = f"{sum(walls):.0f}" if walls else "—"
     lat = lambda v: f"{v:.0f} / {v * step_s:.1f}"     # noqa: E731
-    return (f"| {mode} | {robots} | {backend} | {f['copies']} | {f['delivered']:.3f} | {lat(f['latency_median'])} "
+    return (f"| {mode} | {robots} | {backend} | {','.join(map(str, seeds))} | {f['copies']} | {f['delivered']:.3f} | {lat(f['latency_median'])} "
             f"| {lat(f['latency_p95'])} | {f['lost']} | {f['dropped']} | {reasons_text(f['reasons'])} "
             f"| {targets} | {steps:g} | {wall} |")
 
@@ -161,7 +162,7 @@ def main(argv: list[str]) -> None:
     for mode, robots in args.cases:
         for backend in args.backends:
             runs = [run_case(out, mode, robots, backend, s, args.steps, args.overrides) for s in args.seeds]
-            print(row(mode, robots, backend, runs, cfg.rates.step_s), flush=True)
+            print(row(mode, robots, backend, args.seeds, runs, cfg.rates.step_s), flush=True)
 
 
 if __name__ == "__main__":
