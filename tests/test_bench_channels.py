@@ -50,3 +50,9 @@ def test_rates_table_refuses_a_folder_that_is_not_a_sweep(tmp_path, capsys):
     with pytest.raises(SystemExit) as e:
         ns3_rates.main([str(tmp_path)])
     assert e.value.code == 2 and "usage" in capsys.readouterr().err
+
+
+def test_rates_sort_by_bit_rate():
+    names = ["DsssRate11Mbps", "DsssRate1Mbps", "DsssRate5_5Mbps", "DsssRate2Mbps"]
+    assert sorted(names, key=ns3_rates._order) == ["DsssRate1Mbps", "DsssRate2Mbps", "DsssRate5_5Mbps",
+                                                    "DsssRate11Mbps"]

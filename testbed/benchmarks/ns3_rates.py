@@ -4,7 +4,7 @@ size and mode, over the seeds: the median mission steps, the targets delivered, 
 bits sent, and from the runs' packets.parquet (copies pooled) the delivered fraction, the
 latency and what was lost. Prints Markdown.
 
-    python -m testbed.benchmarks.ns3_rates [--key channel.ns3_rate] [--robots N] SWEEP_DIR [SWEEP_DIR ...]
+    python -m testbed.benchmarks.ns3_rates [--key channel.ns3_rate] [--robots N] [--seeds 0,1] SWEEP_DIR [SWEEP_DIR ...]
 """
 from __future__ import annotations
 
@@ -16,6 +16,7 @@ from pathlib import Path
 import yaml
 
 from testbed.benchmarks.channels import packet_figures, reasons_text
+from testbed.comms.ns3_channel import rate_bps
 from testbed.experiments.results import read_run, run_status
 
 DEFAULT_KEY = "channel.ns3_rate"
@@ -31,17 +32,23 @@ def config_value(run_dir: Path, key: str):
     return node
 
 
-def table(sweep_dirs: list[Path], key: str = DEFAULT_KEY, robots: int | None = None) -> str:
+def _order(value: str):
+    """ns-3 rate names by their bit rate, anything else as it sorts."""
+    return (rate_bps(value), "") if "Rate" in value and value.endswith("Mbps") else (float("inf"), value)
+
+
+def table(sweep_dirs: list[Path], key: str = DEFAULT_KEY, robots: int | None = None,
+          seeds: set[int] | None = None) -> str:
     groups = defaultdict(list)
     for sweep_dir in sweep_dirs:
         for run_dir in sorted((sweep_dir / "runs").iterdir()):
             if run_status(run_dir) == "ok":
                 r = read_run(run_dir)
-                if robots is not None and r["robots"] != robots:
+                if (robots is not None and r["robots"] != robots) or (seeds is not None and r["seed"] not in seeds):
                     continue
                 groups[(str(config_value(run_dir, key)), r["robots"], r["mode"])].append((run_dir, r))
     lines = [HEADER.format(key=key)]
-    for (value, robots, mode), runs in sorted(groups.items()):
+    for (value, robots, mode), runs in sorted(groups.items(), key=lambda g: (_order(g[0][0]), g[0][1:])):
         f = packet_figures([d / "packets.parquet" for d, _ in runs if (d / "packets.parquet").is_file()])
         rows = [r for _, r in runs]
         lines.append(
@@ -53,15 +60,17 @@ def table(sweep_dirs: list[Path], key: str = DEFAULT_KEY, robots: int | None = N
 
 
 def main(argv: list[str]) -> None:
-    opts = {"--key": DEFAULT_KEY, "--robots": None}
+    opts = {"--key": DEFAULT_KEY, "--robots": None, "--seeds": None}
     while argv[:1] and argv[0] in opts and len(argv) > 1:
         opts[argv[0]], argv = argv[1], argv[2:]
-    robots = opts["--robots"]
-    if not argv or not all((Path(a) / "runs").is_dir() for a in argv) or not (robots is None or robots.isdigit()):
-        print("usage: python -m testbed.benchmarks.ns3_rates [--key KEY] [--robots N] SWEEP_DIR [SWEEP_DIR ...] "
-              "(sweep folders, with runs/)", file=sys.stderr)
+    robots, seeds = opts["--robots"], opts["--seeds"]
+    if (not argv or not all((Path(a) / "runs").is_dir() for a in argv) or not (robots is None or robots.isdigit())
+            or not (seeds is None or all(x.isdigit() for x in seeds.split(",")))):
+        print("usage: python -m testbed.benchmarks.ns3_rates [--key KEY] [--robots N] [--seeds S,S] "
+              "SWEEP_DIR [SWEEP_DIR ...] (sweep folders, with runs/)", file=sys.stderr)
         sys.exit(2)
-    print(table([Path(a) for a in argv], opts["--key"], None if robots is None else int(robots)))
+    print(table([Path(a) for a in argv], opts["--key"], None if robots is None else int(robots),
+                None if seeds is None else {int(x) for x in seeds.split(",")}))
 
 
 if __name__ == "__main__":
