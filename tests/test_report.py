@@ -74,7 +74,8 @@ def test_reproduce_runs_preset_and_prints_table(report, monkeypatch):
     monkeypatch.setattr(sw, "preset", lambda name: sw.parse_spec(SPEC))  # the tiny sweep, already run
     summary, page, table = reproduce.reproduce(out, progress=False)
     assert summary["skipped"] == 8 and page == out / "report" / "index.html" and page.is_file()
-    assert table.splitlines()[0].split()[:3] == ["robots", "metric", "paper"] and "205.2" in table
+    assert table.splitlines()[0].startswith("channel: built-in, B_max")      # which channel the runs used
+    assert table.splitlines()[1].split()[:3] == ["robots", "metric", "paper"] and "205.2" in table
 
 
 def test_reproduce_with_bounds_adds_oracle_and_none(report, monkeypatch):
