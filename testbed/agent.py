@@ -17,6 +17,7 @@ from testbed.coordination.grid import OccupancyGrid
 from testbed.perception.detection import Detection
 from testbed.perception.mapping import ColumnRays
 from testbed.scene.objects import ObjectTable
+from testbed.scene.teammates import Teammate
 from testbed.sensors.proximity import ANGLES as RING_ANGLES
 from testbed.types import Status
 
@@ -42,16 +43,6 @@ BOX_SOFT_M = 0.7           # planning: boxes on the floor (left out of the map) 
 LOST_LOAD_SLACK_M = 1.0    # a dropped load lies 0.6 m behind its holder, heard of a moment before
 MAKE_WAY_M = 2.5           # an idle robot this close to a busy teammate gets out of its way:
 CLEAR_OF_BUSY_M = 3.5      # to the nearest place this far from every busy one, off the depot
-
-
-@dataclass
-class Teammate:
-    xy: tuple[float, float]
-    stamp: float
-    busy: bool = False
-    goal: tuple[float, float] | None = None
-    heard: float = 0.0      # receiver's time when last heard from
-    cov: np.ndarray | None = None   # 2x2 position covariance in its latest header
 
 
 @dataclass

@@ -6,7 +6,7 @@ import pytest
 
 from testbed import config
 from testbed.config import ConfigError
-from testbed.sensing import not_a_target_place
+from testbed.scene.places import not_a_target_place
 
 
 @pytest.mark.parametrize("xyz, why", [

@@ -1,6 +1,6 @@
 """A perfect channel: one knowledge for the whole team, and every robot's pose, load and goal
 reach everyone instantly (the upper bound)."""
-from testbed.agent import Teammate
+from testbed.scene.teammates import Teammate
 from testbed.modes.base import Mode
 
 

@@ -6,11 +6,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from testbed.agent import Teammate
 from testbed.comms.messages import Heartbeat, RawPayload, SemanticUpdate, StatusChange
 from testbed.perception.mapping import OBSTACLE_TOP_Z, FLOOR_Z, ColumnRays
 from testbed.scene.objects import worst_std
-from testbed.sensing import not_a_target_place
+from testbed.scene.places import not_a_target_place
+from testbed.scene.teammates import Teammate
 from testbed.sensors.camera_model import Intrinsics
 from testbed.types import Entity, Status
 

@@ -1,0 +1,16 @@
+"""What a robot knows of each teammate, from the headers and heartbeats it hears."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass
+class Teammate:
+    xy: tuple[float, float]
+    stamp: float
+    busy: bool = False
+    goal: tuple[float, float] | None = None
+    heard: float = 0.0      # receiver's time when last heard from
+    cov: np.ndarray | None = None   # 2x2 position covariance in its latest header
