@@ -31,6 +31,7 @@ ICP_DAMPING = 1e-3       # prior weight, relative to the data weight
 ICP_LEVER_M = 1.0        # length scale turning the yaw damping into metres
 FIT_NEAR_M = 1.0         # sender anchors this close to mine after the fit should match
 MIN_FITNESS = 0.6        # matched / sender anchors within FIT_NEAR_M of mine
+_DAMPING_DIAG = np.diag([1.0, 1.0, ICP_LEVER_M ** 2])   # prior weights of x, y, yaw
 
 
 @dataclass
@@ -73,8 +74,9 @@ class _LazyNormals:
         self.done = np.zeros(len(Q), bool)
 
     def __call__(self, idx: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        todo = np.unique(idx[~self.done[idx]])
-        if len(todo):
+        missing = ~self.done[idx]
+        if missing.any():    # after the first iterations, usually all known: skip the sort
+            todo = np.unique(idx[missing])
             self.normal[todo], self.planar[todo] = _xy_normals(self.Q, self.tree, todo)
             self.done[todo] = True
         return self.normal[idx], self.planar[idx]
@@ -90,30 +92,36 @@ def planar_icp(P: np.ndarray, Q: np.ndarray, solve_yaw: bool = True) -> Registra
     tree = cKDTree(Q)
     normals = _LazyNormals(Q, tree)
     T = np.eye(3)
+    P_xy = P[:, :2]
+    X = P.astype(np.float64, copy=True)     # P moved by T; its height never changes
+    damping = _DAMPING_DIAG if solve_yaw else _DAMPING_DIAG[:2, :2]
     for it in range(ICP_MAX_ITERS):
         gate = max(ICP_GATE_M, ICP_GATE0_M * ICP_SHRINK ** it)
-        X = np.column_stack([apply_se2(T, P[:, :2]), P[:, 2]])
+        X[:, :2] = apply_se2(T, P_xy)
         d, idx = tree.query(X, distance_upper_bound=gate)
         ok = np.isfinite(d)
-        if ok.sum() < 3:
+        if np.count_nonzero(ok) < 3:
             return None
         x, q = X[ok, :2], Q[idx[ok], :2]
         n, planar = normals(idx[ok])
         r = np.einsum("ni,ni->n", n, x - q)
         w = planar * np.minimum(1.0, ICP_HUBER_M / np.maximum(np.abs(r), 1e-12))
-        if w.sum() <= 0:
+        w_sum = w.sum()
+        if w_sum <= 0:
             return None
-        c = (w[:, None] * x).sum(axis=0) / w.sum()
+        c = (w[:, None] * x).sum(axis=0) / w_sum
         v = x - c
-        J = np.column_stack([n, n[:, 1] * v[:, 0] - n[:, 0] * v[:, 1]])
+        J = np.empty((len(x), 3))
+        J[:, :2] = n
+        J[:, 2] = n[:, 1] * v[:, 0] - n[:, 0] * v[:, 1]
         if not solve_yaw:
             J = J[:, :2]
-        H = J.T @ (w[:, None] * J) + ICP_DAMPING * w.sum() * np.diag([1.0, 1.0, ICP_LEVER_M ** 2][:J.shape[1]])
+        H = J.T @ (w[:, None] * J) + ICP_DAMPING * w_sum * damping
         delta = -np.linalg.solve(H, J.T @ (w * r))
         if not solve_yaw:
-            delta = np.r_[delta, 0.0]
+            delta = np.array([delta[0], delta[1], 0.0])
         T = se2_about(delta, c) @ T
-        if gate == ICP_GATE_M and np.hypot(*delta[:2]) < 1e-4 and abs(delta[2]) < 1e-5:
+        if gate == ICP_GATE_M and np.hypot(delta[0], delta[1]) < 1e-4 and abs(delta[2]) < 1e-5:
             break
     return _score(T, P, Q, tree, normals)
 
