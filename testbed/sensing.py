@@ -137,9 +137,20 @@ class RealisticSensing:
         pts_cam = np.stack([xn * d, yn * d, d], axis=-1)
         T = se2_matrix(*pose) @ self.T_robot_cam
         pts = pts_cam @ T[:3, :3].T + T[:3, 3]
+        # only valid pixels can be marked: test those, and only against teammates whose disc
+        # reaches the box around them (most of the team is out of view)
+        px, py = pts[..., 0][ok], pts[..., 1][ok]
+        if not len(px):
+            return mask
         radius = self.cfg.robot.radius + 0.2
+        reach = radius + 1e-6       # margin over the rounding of the differences below
+        x_lo, x_hi, y_lo, y_hi = px.min(), px.max(), py.min(), py.max()
+        near = np.zeros(len(px), bool)
         for mx, my in mates:
-            mask |= ok & (np.hypot(pts[..., 0] - mx, pts[..., 1] - my) < radius)
+            if mx < x_lo - reach or mx > x_hi + reach or my < y_lo - reach or my > y_hi + reach:
+                continue
+            near |= np.hypot(px - mx, py - my) < radius
+        mask[ok] = near
         return mask
 
     def ate(self) -> dict:

@@ -28,20 +28,22 @@ def floor_levelling(p: np.ndarray, band: float = 0.03, max_tilt: float = 0.05,
         return None
     idx = np.random.default_rng(0).integers(0, len(q), (trials, 3))
     a, b, c = q[idx[:, 0]], q[idx[:, 1]], q[idx[:, 2]]
-    nrm = np.cross(b - a, c - a)
+    nrm = _cross(b - a, c - a)
     length = np.linalg.norm(nrm, axis=1)
     good = length > 1e-6
     if not good.any():
         return None
     nrm, a = nrm[good] / length[good, None], a[good]
-    d = np.abs(q @ nrm.T - np.einsum("ij,ij->i", a, nrm)).T          # trials x points
-    inl = d[np.argmax((d < band).sum(axis=1))] < band
+    d = q @ nrm.T - np.einsum("ij,ij->i", a, nrm)                    # points x trials
+    best = np.argmax(np.count_nonzero(np.abs(d) < band, axis=0))
+    inl = np.abs(d[:, best]) < band
     A = np.column_stack([q[inl, 0], q[inl, 1], np.ones(inl.sum())])
     (ga, gb, gc), *_ = np.linalg.lstsq(A, q[inl, 2], rcond=None)
     if inl.sum() < 30 or math.hypot(ga, gb) > max_tilt or abs(gc) > 0.1:
         return None
     n = np.array([-ga, -gb, 1.0]) / math.sqrt(ga * ga + gb * gb + 1.0)   # floor normal
-    v = np.cross(n, [0.0, 0.0, 1.0])          # rotation axis * sin(angle), taking n to +z
+    # rotation axis * sin(angle), taking n to +z: n x (0, 0, 1), spelled out as np.cross does
+    v = np.array([n[1] * 1.0 - n[2] * 0.0, n[2] * 0.0 - n[0] * 1.0, n[0] * 0.0 - n[1] * 0.0])
     s = float(np.linalg.norm(v))
     if s < 1e-9:
         return np.eye(3), gc
@@ -49,6 +51,16 @@ def floor_levelling(p: np.ndarray, band: float = 0.03, max_tilt: float = 0.05,
     Kx = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
     R = np.eye(3) + s * Kx + (1 - n[2]) * Kx @ Kx                      # Rodrigues
     return R, gc * n[2]   # (0, 0, gc) lies on the plane; rotated, it sits at height gc n_z
+
+
+def _cross(u: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """Row-wise cross product of two Nx3 arrays: np.cross's own products and differences,
+    without its per-call broadcasting overhead (it dominated for 40 rows)."""
+    out = np.empty_like(u)
+    out[:, 0] = u[:, 1] * w[:, 2] - u[:, 2] * w[:, 1]
+    out[:, 1] = u[:, 2] * w[:, 0] - u[:, 0] * w[:, 2]
+    out[:, 2] = u[:, 0] * w[:, 1] - u[:, 1] * w[:, 0]
+    return out
 
 
 def apply_levelling(p: np.ndarray, levelling: Levelling | None) -> np.ndarray:
