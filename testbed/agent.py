@@ -43,6 +43,14 @@ BOX_SOFT_M = 0.7           # planning: boxes on the floor (left out of the map) 
 LOST_LOAD_SLACK_M = 1.0    # a dropped load lies 0.6 m behind its holder, heard of a moment before
 MAKE_WAY_M = 2.5           # an idle robot this close to a busy teammate gets out of its way:
 CLEAR_OF_BUSY_M = 3.5      # to the nearest place this far from every busy one, off the depot
+STANDOFF_S = 3.0           # held up this long by a teammate in my lane: a standoff, resolve it
+BLOCKER_AHEAD_M = 1.2      # a teammate this near ahead in my lane is what holds me up
+YIELD_BLOCK_M = 1.0        # the yielder plans around this disk at the blocker (an aisle is 1.8 m)
+WALL_BLOCK_M = 0.5         # stuck with no teammate near: this disk ahead of me is planned around
+CLEAR_OF_BLOCK_M = 2.0     # ... or, with no other way, waits this far from the blocker
+BLOCK_S = 8.0              # how long such a disk stays in my plans
+DETOUR_SLACK_M = 5.0       # a way round this much dearer than the blocked way: wait aside instead
+WAIT_WINDOW_S = 15.0       # the robot with right of way gives the yielder one standoff in this long
 
 
 @dataclass
@@ -101,6 +109,8 @@ class Agent:
         self.last_t = 0.0
         self.max_omega = turn_limit(cfg)
         self.final_approach = False   # this tick: driving up to the target to pick it up
+        self.blocks: list[tuple[float, float, float, float]] = []   # (x, y, radius, until) planned around
+        self.waited_for: dict[int, float] = {}   # teammate -> when I last let it go first
 
     def pose_cov(self) -> np.ndarray:
         return self.cov
@@ -310,6 +320,7 @@ class Agent:
         discs += [((e.x, e.y), box_block, BOX_SOFT_M) for e in objs.entities.values()
                   if e.status < Status.CARRIED and e.id != self.target and e.id not in objs.gone
                   and math.dist((e.x, e.y), self.pose[:2]) < 6.0]
+        discs += [((x, y), r, r + 0.5) for x, y, r, until in self.blocks if until > self.last_t]
         if not discs:
             return None
         cx, cy = grid.centres_xy
@@ -349,6 +360,20 @@ class Agent:
             else:
                 goal_cell = self._make_way(grid, cm)
         path = cm.path_to(goal_cell) if goal_cell is not None else None
+        blocked = any(until > t for *_, until in self.blocks)
+        if blocked and path is not None and self.state in ("fetch", "carry") \
+                and cm.dist[goal_cell] > self._cost_without_blocks(grid, goal_cell) + DETOUR_SLACK_M:
+            path = None   # the way round is far longer than waiting: a carrier once drove 10 m back
+        if path is None and blocked:
+            # a disk closed the only short way: wait my turn where I block nobody, or, when no
+            # such place is reachable, drop the disks and take the way after all
+            aside = self._aside(grid, cm)
+            if aside is not None and cm.path_to(aside) is not None:
+                self.events.append("make-way")
+                self.path = planner.simplify(cm.path_to(aside))
+                return
+            self.blocks = []
+            return self._plan(t)
         if path is None and self.state in ("fetch", "carry"):
             grid.forget()   # the map may hold stale obstacles: loosen it for the next plan
         if path is None and self.state == "fetch":
@@ -362,6 +387,16 @@ class Agent:
         else:
             self.unreachable = 0
         self.path = planner.simplify(path) if path is not None else None
+
+    def _cost_without_blocks(self, grid: OccupancyGrid, goal_cell) -> float:
+        """What the way to goal_cell costs when I plan around no jam disk."""
+        blocks, self.blocks = self.blocks, []
+        try:
+            dynamic = self._dynamic_cost(grid)
+        finally:
+            self.blocks = blocks
+        cost = planner.cell_costs(grid, self.co.inflate_m, *(dynamic or ()))
+        return float(planner.plan_from(grid, self.pose[:2], cost).dist[goal_cell])
 
     def _choose_frontier(self, grid: OccupancyGrid, cm):
         return explore.choose_frontier(grid, cm, self.co.frontier_min_cells, self._others_xy(),
@@ -386,6 +421,21 @@ class Agent:
             return None
         k = int(np.argmin(np.where(ok, cm.dist, np.inf)))
         self.events.append("make-way")
+        return tuple(int(v) for v in np.unravel_index(k, ok.shape))
+
+    def _aside(self, grid: OccupancyGrid, cm) -> tuple[int, int] | None:
+        """The nearest reachable cell at least CLEAR_OF_BLOCK_M from every teammate disk I
+        plan around: where a yielder waits while the teammate passes."""
+        teammate_blocks = [(x, y) for x, y, r, until in self.blocks if until > self.last_t and r == YIELD_BLOCK_M]
+        if not teammate_blocks:
+            return None
+        cx, cy = grid.centres_xy
+        ok = np.isfinite(cm.dist)
+        for x, y in teammate_blocks:
+            ok &= np.hypot(cx - x, cy - y) >= CLEAR_OF_BLOCK_M
+        if not ok.any():
+            return None
+        k = int(np.argmin(np.where(ok, cm.dist, np.inf)))
         return tuple(int(v) for v in np.unravel_index(k, ok.shape))
 
     # ------------------------------------------------------------------ control
@@ -417,13 +467,13 @@ class Agent:
         self.history.append((t, self.pose[0], self.pose[1]))
         if t < self.backoff_until:
             return -0.3, 0.6 * (1 if self.id % 2 else -1)
-        if self._stuck(t):
-            self.backoff_until = t + BACKOFF_S
-            x, y, _ = self.pose
-            if self.state == "explore" and self.goal is not None:
-                self.blacklist.append((*self.goal, 1.0))
-            self.path = None
+        blocker = self._blocker()
+        # held up by a teammate in my lane for STANDOFF_S: no need to wait for the stuck window
+        standoff = blocker is not None and self.path is not None \
+            and self._moved_since(t - STANDOFF_S) < STUCK_DIST_M
+        if standoff or self._stuck(t):
             self.events.append("stuck")
+            self._recover(t, blocker)
             return 0.0, 0.0
         if self.state == "fetch":
             e = self.know.objects.get(self.target)
@@ -461,21 +511,77 @@ class Agent:
             v = 0.0
         return v, w
 
-    def _yield(self, v: float) -> float:
-        """Slow for a teammate close ahead *in my lane* (within two body radii of my heading
-        line, so two robots can pass side by side); the higher id gives way."""
+    def _in_lane(self, j: int, m: Teammate) -> float | None:
+        """How far ahead teammate j is, if it is *in my lane* (within two body radii of my
+        heading line, so two robots can pass side by side) and within BLOCKER_AHEAD_M."""
+        if j == self.id:
+            return None
         x, y, th = self.pose
-        c, s = math.cos(th), math.sin(th)
-        lane = 2 * self.cfg.robot.radius
+        dx, dy = m.xy[0] - x, m.xy[1] - y
+        ahead = math.cos(th) * dx + math.sin(th) * dy
+        side = -math.sin(th) * dx + math.cos(th) * dy
+        if 0.0 < ahead < BLOCKER_AHEAD_M and abs(side) < 2 * self.cfg.robot.radius:
+            return ahead
+        return None
+
+    def _yield(self, v: float) -> float:
+        """Slow for a teammate close ahead in my lane; the one without right of way gives way."""
         for j, m in self.know.teammates.items():
-            if j == self.id:
-                continue
-            dx, dy = m.xy[0] - x, m.xy[1] - y
-            ahead, side = c * dx + s * dy, -s * dx + c * dy
-            if 0.0 < ahead < 1.2 and abs(side) < lane:
-                if j < self.id or ahead < 0.7:
-                    return min(v, 0.15 if ahead > 0.7 else 0.0)
+            ahead = self._in_lane(j, m)
+            if ahead is not None and (not self._has_way(j) or ahead < 0.7):
+                return min(v, 0.15 if ahead > 0.7 else 0.0)
         return v
+
+    def _has_way(self, j: int) -> bool:
+        """Right of way between me and teammate j, from what both know of each other: a
+        robot with a task (fetch, carry) before one without, then the lower id. Both ends
+        work it out the same way, so no message is needed to agree on it."""
+        mate = self.know.teammates.get(j)
+        mine, theirs = (self.busy(), -self.id), (bool(mate and mate.busy), -j)
+        return mine > theirs
+
+    def _blocker(self) -> int | None:
+        """The nearest teammate ahead in my lane, if it is what holds me up."""
+        best, best_d = None, np.inf
+        for j, m in self.know.teammates.items():
+            ahead = self._in_lane(j, m)
+            if ahead is not None and ahead < best_d and not self.silent(m):
+                best, best_d = j, ahead
+        return best
+
+    def _recover(self, t: float, blocker: int | None) -> None:
+        """Out of a jam. Against a teammate the rule of way decides: the robot that has it
+        keeps its path (the other is leaving), once per teammate in WAIT_WINDOW_S; the one
+        without it, or one whose jam outlasted that, backs off and plans around a disk at the
+        teammate, which closes an aisle, so it detours or, with no other way, waits its turn.
+        With no teammate in the way (a wall, a box, a corner) it backs off and plans around
+        a small disk ahead of it."""
+        self.history.clear()
+        if blocker is not None and self._has_way(blocker) \
+                and t - self.waited_for.get(blocker, -np.inf) > WAIT_WINDOW_S:
+            self.waited_for[blocker] = t   # it is leaving: keep my path and go when it has
+            self.events.append("wait")
+            return
+        self.backoff_until = t + BACKOFF_S
+        self.blocks = [b for b in self.blocks if b[3] > t]
+        if blocker is not None:
+            bx, by = self.know.teammates[blocker].xy
+            self.blocks.append((bx, by, YIELD_BLOCK_M, t + BLOCK_S))
+            self.events.append("yield")
+        else:
+            x, y, th = self.pose
+            ahead = self.cfg.robot.radius + WALL_BLOCK_M / 2
+            self.blocks.append((x + ahead * math.cos(th), y + ahead * math.sin(th), WALL_BLOCK_M, t + BLOCK_S))
+            if self.state == "explore" and self.goal is not None:
+                self.blacklist.append((*self.goal, 1.0))
+        self.path = None
+
+    def _moved_since(self, t0: float) -> float:
+        """Farthest I have been since t0 from where I am now (inf with too short a history)."""
+        h = self.history
+        if not h or h[0][0] > t0 + 0.05:
+            return np.inf
+        return max(math.hypot(x - h[-1][1], y - h[-1][2]) for tt, x, y in h if tt >= t0 - 1e-6)
 
     def _stuck(self, t: float) -> bool:
         if self.path is None or not self.history or t < STUCK_WINDOW_S:

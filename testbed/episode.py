@@ -20,7 +20,7 @@ from testbed.pipeline import FramePipeline
 from testbed.profiling import Profiler
 from testbed.robot.diffdrive import DiffDriveRobot
 from testbed.scoring.entity_log import EntityLog
-from testbed.scoring.quality import duplicate_pursuits
+from testbed.scoring.quality import duplicate_pursuits, phantom_pursuit
 from testbed.scene.snapshots import SnapshotTaker
 from testbed.sensors.camera import RgbdCamera
 from testbed.sensors.proximity import ProximityRing
@@ -219,15 +219,19 @@ class Episode:
 
     def _record(self, step: int, t: float, tally: Tally) -> None:
         """Scoring: the step's trace rows, paths, every robot's object table and snapshots."""
+        on_floor = self.carry.on_floor()
         for i, (a, rb) in enumerate(zip(self.agents, self.robots)):
             tx, ty, tth = rb.true_pose()
             tally.true_paths[i].append(tx, ty)
+            tally.spells.update(i, step, (tx, ty), a.alive and a.state != "idle")
+            truth = truth_of(a, self.layout)
+            tally.phantom_pursuits += phantom_pursuit(a.state, truth, on_floor)
             tally.est_paths[i].append(*a.pose[:2])
             sd = np.sqrt(np.clip(np.diag(a.cov), 0.0, None))   # the filter's own belief
             self.trace.add(step=step, t=t, robot=i, x_true=tx, y_true=ty, yaw_true=tth,
                            x_est=a.pose[0], y_est=a.pose[1], yaw_est=a.pose[2],
                            sd_x_est=float(sd[0]), sd_y_est=float(sd[1]), sd_yaw_est=float(sd[2]), state=a.state,
-                           target=-1 if a.target is None else a.target, target_truth=truth_of(a, self.layout),
+                           target=-1 if a.target is None else a.target, target_truth=truth,
                            carrying=self.carry.carried_by(i) is not None, events=";".join(a.events),
                            discovered=tally.found(), delivered=self.carry.delivered_count)
             a.events = []

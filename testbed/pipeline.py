@@ -12,6 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from testbed.scene.carriers import carried_load
 from testbed.sensing import Seen
 
 
@@ -46,7 +47,12 @@ class FramePipeline:
         eye, R = self.robot.camera_eye()
         with self.prof.stage("render"):
             image = self.camera.render(eye, R, t)
-        return Frame(image, eye, R, self.sensing.camera(image, eye, agent))
+        seen = self.sensing.camera(image, eye, agent)
+        # a box riding on a teammate is its load, not a target to fetch (scene/carriers.py)
+        speed = self.cfg.robot.max_speed
+        seen.detections = [d for d in seen.detections
+                           if carried_load(agent.know, agent.id, d.label, d.xyz, t, speed) is None]
+        return Frame(image, eye, R, seen)
 
     def describe(self, frame: Frame, edge_prob: np.ndarray, anchors) -> Semantics:
         """Anchors and bird's-eye edges of a frame from its edge probabilities; anchors: the

@@ -88,8 +88,10 @@ TRACE = {
     "carrying": Col("", "true while the robot holds a target"),
     "events": Col("", "what the robot did this step: a list of {kind, entity, dx_m, dy_m}; kind is one of "
                   "discover, claim, pickup, deliver, release, abandon, lapse, gone, unreachable, stuck, "
-                  "make-way, fix; entity the id concerned (null if none); dx_m, dy_m [m] the shift a "
-                  "position fix applied (null otherwise)", convert=parse_events),
+                  "wait (keeping its path while a teammate without right of way leaves), yield (backing "
+                  "off and planning around a teammate that has it), make-way, fix; entity the id concerned "
+                  "(null if none); dx_m, dy_m [m] the shift a position fix applied (null otherwise)",
+                  convert=parse_events),
     "discovered": Col("", "targets discovered by the team so far"),
     "delivered": Col("", "targets delivered to the depot so far"),
 }
@@ -167,7 +169,13 @@ RESULTS = {
     "detection_recall_3m": Col("", "fraction of those that were detected, 0-1"),
     "detection_median_error_m": Col("m", "median detection position error (world frame)"),
     "detection_median_error_local_m": Col("m", "median detection position error relative to the robot"),
-    "detection_false_positives": Col("", "detections of no target"),
+    "detection_false_positives": Col("", "detections kept as targets to fetch that are no free target: of no "
+                                     "target, or of a carried or delivered one"),
+    "phantom_pursuits": Col("step", "robot-steps spent fetching an entity that is no free target (none, "
+                            "or one carried or delivered)"),
+    "longest_stuck_spell_steps": Col("step", "longest run of steps a robot with a goal (not idle) stayed "
+                                     "within 0.5 m of where the run began"),
+    "longest_stuck_spell_steps_by_robot": Col("step", "that longest run per robot (JSON list)"),
     "wall_s": Col("s", "wall-clock time of the episode"),
 }
 # column prefixes of results.parquet: the part after the prefix names the key

@@ -46,15 +46,17 @@ def test_recall_error_and_false_positives():
     assert s.misses == [(pytest.approx(math.sqrt(2)), 40)]
 
 
-def test_carried_delivered_and_too_near_are_not_scored():
+def test_carried_delivered_and_too_near_are_not_scored_and_a_kept_load_is_a_false_positive():
     s = DetectionScore(IDS, LABELS, min_range_m=1.5)
     seg = _seg({10: 40, 11: 40, 13: 40})
     on_floor = np.array([False, True, True, True])   # 0 carried (or delivered)
-    dets = [_det("red", [2.0, 0.0, 0.125])]          # sees the carried one: neither hit nor FP
+    dets = [_det("red", [2.0, 0.0, 0.125])]          # kept as a target: the carried one, no free target
     s.add(seg, EYE, POS, on_floor, dets, POSE, POSE)
     m = s.metrics()
     assert m["detection_visible_3m"] == 0            # 1 and 3 are nearer than 1.5 m
-    assert m["detection_recall_3m"] is None and m["detection_false_positives"] == 0
+    assert m["detection_recall_3m"] is None and m["detection_false_positives"] == 1
+    s.add(seg, EYE, POS, on_floor, [], POSE, POSE)   # matched to its load by the robot: nothing kept
+    assert s.metrics()["detection_false_positives"] == 1
 
 
 def test_one_to_one_matching():

@@ -100,3 +100,27 @@ def test_a_teammate_s_latest_header_covariance_is_kept():
     f.apply(0, late, 30.0)
     f.apply(0, early, 31.0)                  # arrives late: older news does not replace it
     assert np.allclose(mate.cov, np.eye(2) * 0.25, atol=1e-3)
+
+
+def test_two_claims_made_in_one_step_resolve_the_same_way_at_both_robots():
+    """Robots 0 and 1 claim entity 7 at t=8, each sees it again before their claims cross
+    (sent a step later): both end up agreeing that robot 0, the lower id, holds it."""
+    from types import SimpleNamespace as NS
+
+    from testbed.comms.talkers import status_message
+
+    fusions = []
+    for me in (0, 1):
+        objs = ObjectTable(owner=me, gate_m=1.5)
+        e = objs.merge(Entity(7, "red", 2.0, 3.0, 0.1, 0.0, 0.3, Status.UNASSIGNED, -1, 1.0))
+        objs.set_status(e, Status.CLAIMED, me, 8.0)
+        objs.observe("red", (2.0, 3.05, 0.1), 0.05, 8.5)        # a sighting does not move the claim
+        know = NS(objects=objs, teammates={}, scene=None, searched=None)
+        fusions.append(Fusion(NS(know=know, id=me, cov=np.eye(3) * 0.01, pose=(0.0, 0.0, 0.0),
+                                 fix_shift=(0.0, 0.0), pose_cov=lambda: np.eye(3) * 0.01), Talker()))
+    radio = NS(next_seq=lambda rid: 1)
+    sent = [status_message(f.agent, radio, 7, 9.0) for f in fusions]
+    assert all(m.stamp == 8.0 for m in sent)
+    fusions[0].apply(1, decode(encode(sent[1])), 9.0)
+    fusions[1].apply(0, decode(encode(sent[0])), 9.0)
+    assert [f.agent.know.objects.get(7).claimer for f in fusions] == [0, 0]

@@ -104,3 +104,19 @@ def test_fitted_errors_remove_a_common_offset_but_not_disagreement(layout):
     half = drifted.copy()
     half[::2, :2] += 0.4
     assert fitted_errors(half, [red], layout.targets, layout)["anchor_error_fitted_m"] > 0.1
+
+
+def test_a_phantom_of_a_carried_box_is_a_duplicate_and_its_pursuit_a_phantom_pursuit(layout):
+    from testbed.scoring.quality import phantom_pursuit
+
+    t = layout.targets
+    ents = [ent(1, "red", 2.0, 6.0, Status.CARRIED),                 # the carrier's own entity
+            ent(2, "red", 6.1, 4.0),                                 # a teammate's phantom, on the carrier
+            ent(3, "blue", 8.0, 2.0)]
+    carried = [(6.0, 4.2, "red")]                                    # where the red box rides now
+    assert duplicate_entities(ents, t) == 0
+    assert duplicate_entities(ents, t, carried=carried) == 1
+    assert duplicate_entities(ents[:1] + ents[2:], t, carried=carried) == 0
+    on_floor = np.array([False, True])
+    assert phantom_pursuit("fetch", -1, on_floor) and phantom_pursuit("fetch", 0, on_floor)
+    assert not phantom_pursuit("fetch", 1, on_floor) and not phantom_pursuit("carry", 0, on_floor)

@@ -15,6 +15,7 @@ from testbed.sensors.camera_model import Intrinsics
 
 class Agent(SimpleNamespace):
     fix_shift = (0.0, 0.0)
+    state = "fetch"
 
     def pose_cov(self):
         return np.eye(3) * 0.01

@@ -33,7 +33,7 @@ bytes, and every rounding below is to the nearest step, so the error is at most 
   1 mm .. 65.5 m), status 2 bits + (claimer + 1) 6 bits (claimer -1 .. 62), stamp float32.
 - claim: entity u32, claimer u8, stamp float64, cost float32.
 - status change: entity u32, status u8 (bit 7: found absent), robot u8, stamp float64, x, y, z float32, label.
-- heartbeat: flags u8 (busy, has goal), target u32 (0xFFFFFFFF = none), goal 2 x float32.
+- heartbeat: flags u8 (busy, has goal, carrying its target), target u32 (0xFFFFFFFF = none), goal 2 x float32.
 - raw: RGB-D (rgb bytes, depth uint16 mm, intrinsics float32) or cloud (float32 Nx3); never
   compressed: the raw baseline sends what the sensor gives.
 Mask and anchor sections go in the shortest of three encodings, a per-section byte says which:
@@ -611,7 +611,7 @@ def _parts(msg, compress: bool, limit: int) -> tuple[int, list[tuple[str, bytes]
         return TYPE_STATUS, [("header", hdr), ("status", body + _label_bytes(msg.label))]
     if isinstance(msg, Heartbeat):
         target = _int(msg.target, -1, 2**32 - 2, "target") & 0xFFFFFFFF
-        body = _HEARTBEAT.pack(bool(msg.busy) | (msg.goal is not None) << 1, target)
+        body = _HEARTBEAT.pack(bool(msg.busy) | (msg.goal is not None) << 1 | bool(msg.carrying) << 2, target)
         if msg.goal is not None:
             body += _GOAL.pack(*(_f32(v, "goal") for v in msg.goal))
         return TYPE_HEARTBEAT, [("header", hdr + body)]
@@ -645,12 +645,12 @@ def _dec_body(kind: int, r: _Reader, version: int):
         return StatusChange(header, entity, Status(status), robot - 1, stamp, x, y, z, r.label(), absent)
     if kind == TYPE_HEARTBEAT:
         flags, target = r.unpack(_HEARTBEAT)
-        if flags > 3:
+        if flags > 7:
             raise CodecError("bad heartbeat flags")
         goal = r.unpack(_GOAL) if flags & 2 else None
         if goal is not None:
             _finite(goal, "goal")
-        return Heartbeat(header, bool(flags & 1), -1 if target == 0xFFFFFFFF else target, goal)
+        return Heartbeat(header, bool(flags & 1), -1 if target == 0xFFFFFFFF else target, goal, bool(flags & 4))
     return _dec_raw(r, header)
 
 

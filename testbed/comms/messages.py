@@ -130,11 +130,13 @@ class StatusChange(_ArrayEq):
 
 @dataclass(eq=False)
 class Heartbeat(_ArrayEq):
-    """I am alive, here (header pose), busy or not, after this target / towards this goal."""
+    """I am alive, here (header pose), busy or not, after this target / towards this goal,
+    carrying that target or not (teammates then match a box seen on me to it)."""
     header: Header
     busy: bool = False
     target: int = -1            # entity id pursued, -1 none
     goal: tuple[float, float] | None = None   # exploration goal (x, y), if any
+    carrying: bool = False      # the target rides on me
 
 
 @dataclass(eq=False)

@@ -26,6 +26,7 @@ from testbed.comms.codec import anchor_layout, on_anchor_grid
 from testbed.comms.keygrid import KeyGrid
 from testbed.comms.radio import Radio
 from testbed.sensors.camera_model import Intrinsics
+from testbed.types import Status
 
 MAX_OBJECTS = 20   # the paper's K
 SENT_MARGIN_M = 2.0   # sent cells and voxels: a grid over the world, the camera's range and this
@@ -51,13 +52,17 @@ class HeartbeatClock:
 
     def send(self, agent, radio: Radio, t: float) -> None:
         target = agent.target if agent.target is not None else -1
-        radio.post(agent.id, Heartbeat(header(agent, radio, t), agent.busy(), target, agent.goal), "HB")
+        radio.post(agent.id, Heartbeat(header(agent, radio, t), agent.busy(), target, agent.goal,
+                                       agent.state == "carry"), "HB")
         self.last_t = t
 
 
 def status_message(agent, radio: Radio, eid: int, t: float) -> StatusChange:
     e = agent.know.objects.get(eid)
-    return StatusChange(header(agent, radio, t), e.id, e.status, e.claimer, t, e.x, e.y, e.z, e.label,
+    # a claim, load or release travels with the time it was made, not the time it is sent: two
+    # robots that claimed one box in the same step then both find the same claim earlier
+    stamp = e.stamp if e.status >= Status.CLAIMED else t
+    return StatusChange(header(agent, radio, t), e.id, e.status, e.claimer, stamp, e.x, e.y, e.z, e.label,
                         absent=e.id in agent.know.objects.gone)
 
 

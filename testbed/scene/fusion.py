@@ -8,6 +8,7 @@ import numpy as np
 
 from testbed.comms.messages import Heartbeat, RawPayload, SemanticUpdate, StatusChange
 from testbed.perception.mapping import OBSTACLE_TOP_Z, FLOOR_Z, ColumnRays
+from testbed.scene.carriers import carried_load
 from testbed.scene.objects import worst_std
 from testbed.scene.places import not_a_target_place
 from testbed.scene.teammates import Teammate
@@ -69,7 +70,7 @@ class Fusion:
             mate.cov = np.asarray(h.cov, float)[:2, :2].copy()
         mate.heard = t
         if isinstance(msg, Heartbeat):
-            mate.busy = msg.busy
+            mate.busy, mate.target, mate.carrying = msg.busy, msg.target, msg.carrying
             mate.goal = tuple(self._xy(sender, msg.goal)[0]) if msg.goal is not None else None
             self._claims_of(sender, msg.target, h.stamp)
         elif isinstance(msg, StatusChange):
@@ -159,6 +160,8 @@ class Fusion:
         if self.detector is not None and m.rgb is not None:
             K = Intrinsics(m.rgb.shape[1], m.rgb.shape[0], m.fx, m.fy, m.cx, m.cy)
             dets, _ = self.detector.detect(m.rgb, depth, K, pose, self.raw_rays.cam_x, self.raw_rays.cam_z)
+            a, speed = self.agent, self.agent.cfg.robot.max_speed
             for d in dets:
-                if not_a_target_place(self.agent, d.xyz) is None:   # e.g. delivered boxes
+                if not_a_target_place(a, d.xyz) is None \
+                        and carried_load(a.know, a.id, d.label, d.xyz, m.header.stamp, speed) is None:
                     self.agent.know.objects.observe(d.label, d.xyz, d.sigma, m.header.stamp)

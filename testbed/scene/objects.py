@@ -110,7 +110,10 @@ class ObjectTable:
             self.gone.discard(eid)
             return e, True
         self._fuse_position(e, xyz, sigma)
-        e.stamp = max(e.stamp, t)
+        if e.status < Status.CLAIMED:
+            # a claimed or carried entity's stamp is the time of its claim or release, which
+            # breaks ties between claims the same way at every robot: a sighting must not move it
+            e.stamp = max(e.stamp, t)
         self.gone.discard(e.id)
         return self._coalesce(e), False
 

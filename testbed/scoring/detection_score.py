@@ -15,8 +15,10 @@ Per camera frame of each robot, a true target is *visible within range* when
 Matching: detections are in the robot's estimated frame. For matching they are moved into
 the true frame (the estimated robot pose swapped for the true one), so that localisation
 error does not turn into missed detections. Per frame and label, the nearest pairs within
-GATE_M are matched one to one, against every target: one matched to a carried or delivered
-target is not scored, and a detection matching no target of its label is a false positive.
+GATE_M are matched one to one, against every target. A false positive is a detection that is
+no free target: one matching no target of its label, or one matching a carried or delivered
+target (the detections scored are those the robot keeps as targets to fetch, after it has
+matched boxes riding on teammates to their loads and left out the depot's).
 
 Figures: recall = matched / visible (target-frames within range); the median 3-D position
 error of the matched ones against the true box centre, both as the robot has it (estimated
@@ -82,6 +84,8 @@ class DetectionScore:
                 self.matched += 1
                 self.errors_local.append(dist)
                 self.errors.append(float(np.linalg.norm(np.asarray(detections[j].xyz, float) - positions[k])))
+            elif not on_floor[k]:
+                self.false_positives += 1   # a load or a delivered box taken for a target
         self.false_positives += len(detections) - len(used_d)
         self.visible += int(visible.sum())
         self.misses += [(float(rng[k]), int(n_px[k])) for k in np.flatnonzero(visible) if k not in used_t]

@@ -8,6 +8,7 @@ import math
 import numpy as np
 
 from testbed.history import Rows
+from testbed.scoring.stuck import StuckSpells
 
 DISCOVERY_GATE_M = 1.5   # a realistic detection this close to a true target found it
 
@@ -25,6 +26,8 @@ class Tally:
         self.prev_xy = start_xy
         self.true_paths = [Rows(2) for _ in start_xy]
         self.est_paths = [Rows(2) for _ in start_xy]
+        self.spells = StuckSpells(len(start_xy))
+        self.phantom_pursuits = 0   # robot-steps fetching an entity that is no free target
         for xy, true_path, est_path in zip(start_xy, self.true_paths, self.est_paths):
             true_path.append(*xy)
             est_path.append(*xy)
@@ -68,11 +71,13 @@ def scene_metrics(ep) -> dict:
     from testbed.scoring import quality, trace_checks
 
     truth, layout = ep.layout.targets, ep.layout
+    now = ep.world.target_positions()
+    carried = [(now[k][0], now[k][1], truth[k][2]) for k in range(len(truth)) if ep.carry.state[k] == "carried"]
     wall = ep.cfg.world.wall_height
     ents = [list(a.know.objects.entities.values()) for a in ep.agents]
     out = {
         "object_error_m": median([quality.object_error_m(e, truth) for e in ents]),
-        "duplicate_entities": int(max(quality.duplicate_entities(e, truth) for e in ents)),
+        "duplicate_entities": int(max(quality.duplicate_entities(e, truth, carried=carried) for e in ents)),
         "duplicate_pursuits": int(ep.trace.totals()["duplicate_pursuits"]),
         **trace_checks.trace_metrics(ep.entity_log.metric_columns()),
     }
@@ -124,5 +129,7 @@ def episode_metrics(ep, tally: Tally, steps: int, t: float, wall: float) -> dict
         **ate_metrics(ep.sensing),
         **scene_metrics(ep),
         **ep.det_score.metrics(),
+        **tally.spells.metrics(),
+        "phantom_pursuits": tally.phantom_pursuits,
         "wall_s": wall,
     }

@@ -157,11 +157,17 @@ def object_error_m(entities: Iterable[Entity], true_targets, gate: float = 1.5,
 
 
 def duplicate_entities(entities: Iterable[Entity], true_targets, gate: float = 1.5,
-                       max_status: Status = Status.CLAIMED) -> int:
-    """Number of true targets held as two or more scored entities at once."""
-    idx, _ = _match(entities, true_targets, gate, max_status)
+                       max_status: Status = Status.CLAIMED, carried=()) -> int:
+    """Number of true targets held as two or more scored entities at once. carried: (x, y,
+    label) where targets ride on robots now; a scored entity that matches no target's resting
+    place but one of those is a phantom of a load (the carrier holds it as carried), and each
+    load so held counts as a duplicate too."""
+    ents = [e for e in entities if e.status <= max_status]
+    idx, _ = _match(ents, true_targets, gate, max_status)
     counts = np.bincount(idx[idx >= 0], minlength=len(true_targets))
-    return int((counts >= 2).sum())
+    stray = [e for e, k in zip(ents, idx) if k < 0]
+    loads, _ = _match(stray, list(carried), gate, max_status)
+    return int((counts >= 2).sum()) + len(set(loads[loads >= 0].tolist()))
 
 
 def _outline_points(rects, cell: float) -> np.ndarray:
@@ -200,6 +206,12 @@ def edge_iou(edge_cells_xy: np.ndarray, layout: Layout, cell: float = 0.05) -> f
     a, b = raster(ij_pred), raster(ij_truth)
     union = (a | b).sum()
     return float((a & b).sum() / union) if union else 1.0
+
+
+def phantom_pursuit(state: str, truth: int, on_floor) -> bool:
+    """A robot fetching an entity that is no free target: none at all (truth -1), or one that
+    is carried or delivered now."""
+    return state == "fetch" and (truth < 0 or not bool(on_floor[truth]))
 
 
 def duplicate_pursuits(trace_columns: Mapping) -> int:
