@@ -258,17 +258,20 @@ class Agent:
         """A claim or a load whose holder has been silent too long returns to the pool; a lost
         load is looked for where its holder was last heard of."""
         timeout = self.co.claim_timeout_s
-        for e in list(self.know.objects.entities.values()):
+        objs = self.know.objects
+        for e in list(objs.entities.values()):
+            if objs.entities.get(e.id) is not e:   # folded into a twin earlier in this loop
+                continue
             if e.claimer < 0 or e.claimer == self.id or e.status >= Status.DELIVERED:
                 continue
             mate = self.know.teammates.get(e.claimer)
             last = mate.heard if mate is not None else e.stamp
             if t - last > timeout:
-                self.know.objects.release(e, t)
+                objs.release(e, t)
                 self.events.append(f"lapse:{e.id}")
                 if e.status == Status.CARRIED and mate is not None:
                     e.x, e.y = mate.xy
-                    self.know.objects.absorb_twin(e, slack_m=LOST_LOAD_SLACK_M)  # seen there already?
+                    objs.absorb_twin(e, slack_m=LOST_LOAD_SLACK_M)  # seen there already?
 
     def _try_claim(self, t: float) -> None:
         objs = self.know.objects

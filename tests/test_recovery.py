@@ -128,3 +128,17 @@ def test_a_yielder_waits_aside_rather_than_take_a_long_way_round():
     assert "make-way" not in a0.events and a0.path is not None and a0.path[-1][0] > 9.5
     away = [p for p in a0.path if math.dist(p, a0.pose[:2]) > 0.5]   # the start lies in the disk
     assert min(math.dist(p, (7.6, 4.0)) for p in away) > YIELD_BLOCK_M - 0.25   # round it
+
+
+def test_two_lost_loads_of_one_silent_holder_fold_into_one_without_error():
+    # teammate 1 went silent holding what its teammates know as two boxes of one colour side by
+    # side (one box reported twice): the first lapse folds the second into it, and the loop
+    # over the table must not come back to the entry that left it
+    a = agent(0, (2.0, 2.0, 0.0), 1, (6.0, 4.0), True)
+    objs = a.know.objects
+    for eid, x in ((1 << 16 | 1, 6.0), (1 << 16 | 2, 6.3)):
+        objs.entities[eid] = Entity(eid, "red", x, 4.0, 0.1, 0.0, 0.1, Status.CARRIED, 1, 0.0)
+    a._lapse_claims(a.co.claim_timeout_s + 1.0)
+    assert list(objs.entities) == [1 << 16 | 1]
+    a._lapse_claims(a.co.claim_timeout_s + 2.0)   # the claim it took from its twin lapses too
+    assert objs.entities[1 << 16 | 1].claimer == -1
