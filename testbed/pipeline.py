@@ -63,13 +63,14 @@ class FramePipeline:
         seen, rb, K, p = frame.seen, self.robot, self.camera.K, self.cfg.perception
         static = np.where(seen.targets | seen.teammates, np.nan, seen.depth)
         with self.prof.stage("anchors"):   # the frame's cloud and floor fit serve its edges too
-            cloud = anchors.robot_points(static, K, rb.cam_x, rb.cam_z, stride=2)
-            level = anchors.levelling(static, K, rb.cam_x, rb.cam_z, stride=2, points=cloud)
-            pts, conf = anchors.extract(static, K, seen.pose, rb.cam_x, rb.cam_z, stride=2, levelling=level,
+            cloud = anchors.robot_points(static, K, rb.cam_x, rb.cam_z, stride=p.anchor_stride)
+            level = anchors.levelling(static, K, rb.cam_x, rb.cam_z, stride=p.anchor_stride, points=cloud)
+            pts, conf = anchors.extract(static, K, seen.pose, rb.cam_x, rb.cam_z, stride=p.anchor_stride, levelling=level,
                                         points=cloud)
         with self.prof.stage("edges"):
             mask, origin = edge_bev(edge_prob, static, K, seen.pose, rb.cam_x, rb.cam_z, p.edge_threshold,
-                                    grid=p.edge_grid, cell=p.edge_cell_m, levelling=level)
+                                    grid=p.edge_grid, cell=p.edge_cell_m, z_min=p.edge_z_min, z_max=p.edge_z_max,
+                                    levelling=level)
         return Semantics(pts, conf, bev_cells_to_world(mask, origin, p.edge_cell_m), mask)
 
     def position_fix(self, fix):

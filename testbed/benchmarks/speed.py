@@ -213,7 +213,8 @@ def run_perception_bench(world: str = "warehouse", robots: int = 6, poses: int =
             ep.camera.render(v["eye"], v["R"], 0.0)
 
         def anchors(v):
-            ep.anchors.extract(v["depth"], K, v["pose"], v["robot"].cam_x, v["robot"].cam_z, stride=2)
+            ep.anchors.extract(v["depth"], K, v["pose"], v["robot"].cam_x, v["robot"].cam_z,
+                               stride=ep.cfg.perception.anchor_stride)
 
         def detect(v):
             ep.detector.detect(v["rgb"], v["depth"], K, v["pose"], v["robot"].cam_x, v["robot"].cam_z,

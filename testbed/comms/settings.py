@@ -85,7 +85,6 @@ class CommsConfig(Section):
     delta_p_m: float = Field(0.3, gt=0, description="E2: object moved more than this")
     delta_theta_rad: float = Field(0.3, gt=0)
     delta_e: float = Field(0.005, gt=0, lt=1, description="E4: fires when never-sent edge cells exceed this fraction of the mask")
-    raw_payload: Literal["rgbd", "cloud"] = "rgbd"
     # 68 x 50 RGB-D (3 + 2 bytes a pixel) is 136,000 bits: the paper's raw stream per robot and step
     raw_width: int = Field(68, ge=8)
     raw_height: int = Field(50, ge=8)

@@ -15,8 +15,8 @@ class Semantic(RadioMode):
         from testbed.perception.anchors import SparseAnchors
 
         p = self.ep.cfg.perception
-        self.anchors = SparseAnchors(p.anchor_voxel_m, p.anchor_budget,
-                                     max_range=self.ep.cfg.sensors.camera.max_range_m)
+        self.anchors = SparseAnchors(p.anchor_voxel_m, p.anchor_budget, p.anchor_nb_neighbors, p.anchor_std_ratio,
+                                     p.edge_z_min, p.edge_z_max, max_range=self.ep.cfg.sensors.camera.max_range_m)
         super().start()
 
     def make_talker(self, i: int):

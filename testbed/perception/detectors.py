@@ -43,7 +43,8 @@ class IdealTargets:
     def detect(self, image, eye, rgb, depth, pose, robot, labels):
         ep = self.ep
         dets = ideal_detections(image.seg, ep.world.target_ids, ep.world.target_labels, ep.world.target_positions(),
-                                ep.carry.on_floor(), eye, ep.cfg.perception.detect_range_m)
+                                ep.carry.on_floor(), eye, ep.cfg.perception.detect_range_m,
+                                ep.cfg.perception.detect_min_pixels)
         return dets, np.isin(image.seg, ep.target_ids)
 
 
@@ -53,7 +54,8 @@ def colour_detector(world, cfg):
     from testbed.sim.world import label_colour
 
     labels = sorted(set(world.target_labels))
-    return ColourDetector(labels, {lb: label_colour(lb) for lb in labels}, max_range=cfg.perception.detect_range_m)
+    return ColourDetector(labels, {lb: label_colour(lb) for lb in labels}, cfg.perception.detect_min_pixels,
+                          max_range=cfg.perception.detect_range_m)
 
 
 def default_detector(cfg) -> str:

@@ -29,9 +29,12 @@ class PerceptionConfig(Section):
     anchor_bits: int = Field(48, ge=24, le=96)
     anchor_nb_neighbors: int = Field(8, ge=1, description="neighbours in statistical outlier removal")
     anchor_std_ratio: float = Field(2.0, gt=0, description="outlier if mean neighbour distance > mean + ratio * std")
-    anchor_stride: int = Field(1, ge=1, description="back-project every n-th pixel per axis for anchors")
-    edge_z_min: float = Field(0.05, description="edge points at or below this height are floor (dropped)")
-    edge_z_max: float = Field(2.0, description="edge points at or above this height are ceiling (dropped)")
+    anchor_stride: int = Field(2, ge=1, description="back-project every n-th depth pixel per axis for anchors and "
+                               "edge heights (2: about 3,000 points a 128 x 96 frame, several a 0.25 m voxel)")
+    edge_z_min: float = Field(0.05, description="anchor and edge points at or below this height above the "
+                             "levelled floor are floor (dropped) [m]")
+    edge_z_max: float = Field(2.0, description="anchor and edge points at or above this height are ceiling "
+                             "(dropped) [m]")
     detector: str = Field("", description="target detector: colour, ideal or package.module:Class; "
                           "empty: ideal with ideal perception, else colour")
     detect_range_m: float = Field(6.0, gt=0)

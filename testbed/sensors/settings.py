@@ -32,7 +32,6 @@ class DepthNoiseConfig(Section):
 class RgbNoiseConfig(Section):
     sigma: float = Field(0.02, ge=0, description="additive Gaussian noise, fraction of full scale")
     exposure_sigma: float = Field(0.1, ge=0, description="per-frame gain variation (log-normal)")
-    light_jitter: float = Field(0.2, ge=0, le=1, description="light direction jitter per episode")
 
 
 class GyroConfig(Section):
