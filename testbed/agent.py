@@ -305,7 +305,7 @@ class Agent:
         """Not heard from for the claim timeout: maybe dead, and then an obstacle."""
         return self.last_t - mate.heard > self.co.claim_timeout_s
 
-    def _dynamic_cost(self, grid: OccupancyGrid) -> tuple[np.ndarray, np.ndarray] | None:
+    def _dynamic_cost(self, grid: OccupancyGrid, jams: bool = True) -> tuple[np.ndarray, np.ndarray] | None:
         """What moves or gets picked up, as obstacles for planning: a disk around each that
         no path enters (bodies would overlap) and a dearer ring that paths pass through only
         when there is no room beside it.
@@ -315,7 +315,8 @@ class Agent:
         - Boxes on the floor that I know of, but my own target: their pixels are left out of
           the map so that targets stay reachable, so without this a path ran through a box
           beside the one fetched, the safety ring stopped the robot and it replanned the same
-          path for 120 steps (semantic, 4 robots, seed 1)."""
+          path for 120 steps (semantic, 4 robots, seed 1).
+        - With jams, the disks a stuck-recovery plans around (self.blocks) while they last."""
         discs = [(m.xy, TEAMMATE_BLOCK_M, TEAMMATE_SOFT_M) for j, m in self.know.teammates.items()
                  if j != self.id and (math.dist(m.xy, self.pose[:2]) < 4.0 or self.silent(m))]
         box_block = self.cfg.robot.radius + self.cfg.world.targets.size / 2
@@ -323,7 +324,8 @@ class Agent:
         discs += [((e.x, e.y), box_block, BOX_SOFT_M) for e in objs.entities.values()
                   if e.status < Status.CARRIED and e.id != self.target and e.id not in objs.gone
                   and math.dist((e.x, e.y), self.pose[:2]) < 6.0]
-        discs += [((x, y), r, r + 0.5) for x, y, r, until in self.blocks if until > self.last_t]
+        if jams:
+            discs += [((x, y), r, r + 0.5) for x, y, r, until in self.blocks if until > self.last_t]
         if not discs:
             return None
         cx, cy = grid.centres_xy
@@ -371,9 +373,10 @@ class Agent:
             # a disk closed the only short way: wait my turn where I block nobody, or, when no
             # such place is reachable, drop the disks and take the way after all
             aside = self._aside(grid, cm)
-            if aside is not None and cm.path_to(aside) is not None:
+            way_aside = cm.path_to(aside) if aside is not None else None
+            if way_aside is not None:
                 self.events.append("make-way")
-                self.path = planner.simplify(cm.path_to(aside))
+                self.path = planner.simplify(way_aside)
                 return
             self.blocks = []
             return self._plan(t)
@@ -393,11 +396,7 @@ class Agent:
 
     def _cost_without_blocks(self, grid: OccupancyGrid, goal_cell) -> float:
         """What the way to goal_cell costs when I plan around no jam disk."""
-        blocks, self.blocks = self.blocks, []
-        try:
-            dynamic = self._dynamic_cost(grid)
-        finally:
-            self.blocks = blocks
+        dynamic = self._dynamic_cost(grid, jams=False)
         cost = planner.cell_costs(grid, self.co.inflate_m, *(dynamic or ()))
         return float(planner.plan_from(grid, self.pose[:2], cost).dist[goal_cell])
 
